@@ -1,0 +1,1 @@
+"""Co-simulation tooling: building the FMUs, the fmpy master, cases, reports and benchmarks."""

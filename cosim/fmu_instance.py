@@ -1,0 +1,179 @@
+"""One FMU instance driven through fmpy's FMU2Slave, addressed by variable name.
+
+Resolves value references once (as fmpy's own Recorder does), keeps the FMU's log messages
+(pythonfmu drops them unless logging is on, so logging is always on), turns a non-OK status
+into an ``FmuError`` that carries those messages, and removes the folder ``fmpy.extract``
+made when the instance is closed.
+"""
+from __future__ import annotations
+
+import shutil
+from ctypes import byref
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Optional
+
+from fmpy import extract, read_model_description
+from fmpy import calloc, free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+class FmuError(RuntimeError):
+    """An FMI call returned a non-OK status; the message includes what the FMU logged."""
+
+
+@dataclass(frozen=True)
+class LogMessage:
+    instance: str
+    status: str
+    category: str
+    message: str
+
+
+class FmuInstance:
+    """An instantiated co-simulation FMU. Use as a context manager, or call :meth:`close`."""
+
+    def __init__(self, fmu_path: Path | str, instance_name: str,
+                 on_log: Optional[Callable[[LogMessage], None]] = None):
+        self.path = Path(fmu_path)
+        self.name = instance_name
+        self.md = read_model_description(str(self.path), validate=False)
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[LogMessage] = []
+        self._on_log = on_log
+        self._unzipdir = extract(str(self.path))
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(byref(self._callbacks))
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipdir,
+                               modelIdentifier=self.md.coSimulation.modelIdentifier,
+                               instanceName=instance_name)
+        self._instantiated = False
+        try:
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+            self._instantiated = True
+        except Exception as exc:
+            self.close()
+            raise FmuError(f"{instance_name}: could not instantiate {self.path.name}: {exc}"
+                           f"{self._recent_errors()}") from None
+
+    # ------------------------------------------------------------------ logging
+    def _log(self, component, instance_name, status, category, message):
+        msg = LogMessage(instance_name.decode("utf-8", "replace") if instance_name else self.name,
+                         _STATUS[status] if 0 <= status < len(_STATUS) else str(status),
+                         category.decode("utf-8", "replace") if category else "",
+                         message.decode("utf-8", "replace") if message else "")
+        self.messages.append(msg)
+        if self._on_log is not None:
+            self._on_log(msg)
+
+    def _recent_errors(self) -> str:
+        errors = [m.message for m in self.messages if m.status in ("ERROR", "FATAL", "DISCARD")]
+        return ("; FMU said: " + errors[-1].strip().splitlines()[0]) if errors else ""
+
+    def _call(self, what: str, fn: Callable, *args):
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            raise FmuError(f"{self.name}: {what} failed ({exc}){self._recent_errors()}") from None
+
+    # ------------------------------------------------------------------ variables
+    def variable(self, name: str):
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise KeyError(f"{self.name} ({self.path.name}) has no variable {name!r}; "
+                           f"it has: {', '.join(sorted(self.variables))}") from None
+
+    def names(self, causality: str) -> list[str]:
+        return [v.name for v in self.md.modelVariables if v.causality == causality]
+
+    def set(self, values: dict[str, Any]) -> None:
+        by_type: dict[str, tuple[list, list]] = {}
+        for name, value in values.items():
+            v = self.variable(name)
+            refs, vals = by_type.setdefault(v.type, ([], []))
+            refs.append(v.valueReference)
+            vals.append(value)
+        for kind, (refs, vals) in by_type.items():
+            if kind == "Real":
+                self._call("setReal", self.slave.setReal, refs, [float(x) for x in vals])
+            elif kind in ("Integer", "Enumeration"):
+                self._call("setInteger", self.slave.setInteger, refs, [int(x) for x in vals])
+            elif kind == "Boolean":
+                self._call("setBoolean", self.slave.setBoolean, refs, [bool(x) for x in vals])
+            elif kind == "String":
+                self._call("setString", self.slave.setString, refs, [str(x).encode() for x in vals])
+
+    def get(self, names: Iterable[str]) -> dict[str, Any]:
+        names = list(names)
+        out: dict[str, Any] = {}
+        by_type: dict[str, list[str]] = {}
+        for name in names:
+            by_type.setdefault(self.variable(name).type, []).append(name)
+        for kind, group in by_type.items():
+            refs = [self.variables[n].valueReference for n in group]
+            if kind == "Real":
+                vals = self._call("getReal", self.slave.getReal, refs)
+            elif kind in ("Integer", "Enumeration"):
+                vals = self._call("getInteger", self.slave.getInteger, refs)
+            elif kind == "Boolean":
+                vals = [bool(x) for x in self._call("getBoolean", self.slave.getBoolean, refs)]
+            else:
+                vals = [x.decode() if isinstance(x, bytes) else x
+                        for x in self._call("getString", self.slave.getString, refs)]
+            out.update(zip(group, vals))
+        return {n: out[n] for n in names}
+
+    # ------------------------------------------------------------------ life cycle
+    def initialize(self, start_time: float = 0.0, stop_time: Optional[float] = None,
+                   parameters: Optional[dict[str, Any]] = None, inputs: Optional[dict[str, Any]] = None) -> None:
+        """FMI 2.0 start-up order: setupExperiment, start values, enter init, inputs, exit init."""
+        self._call("setupExperiment", self.slave.setupExperiment, None, start_time, stop_time)
+        if parameters:
+            self.set(parameters)
+        self._call("enterInitializationMode", self.slave.enterInitializationMode)
+        if inputs:
+            self.set(inputs)
+        self._call("exitInitializationMode", self.slave.exitInitializationMode)
+
+    def do_step(self, t: float, h: float) -> None:
+        self._call(f"doStep at t = {t:.6g}", self.slave.doStep, t, h)
+
+    def get_state(self):
+        return self._call("getFMUstate", self.slave.getFMUstate)
+
+    def set_state(self, state) -> None:
+        self._call("setFMUstate", self.slave.setFMUstate, state)
+
+    def free_state(self, state) -> None:
+        self._call("freeFMUstate", self.slave.freeFMUstate, state)
+
+    def close(self) -> None:
+        """Terminate and free the instance, then delete the extracted folder. Safe to call twice."""
+        if getattr(self, "_instantiated", False):
+            self._instantiated = False
+            try:
+                self.slave.terminate()
+            except Exception:  # noqa: BLE001 - freeing matters more than a terminate status
+                pass
+            try:
+                self.slave.freeInstance()
+            except Exception:  # noqa: BLE001
+                pass
+        if getattr(self, "_unzipdir", None):
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            self._unzipdir = None
+
+    def __enter__(self) -> "FmuInstance":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,248 @@
+"""SafeSlave: a pythonfmu ``Fmi2Slave`` that never lets an exception reach the host.
+
+Why: pythonfmu's C++ layer turns a Python exception in any callback into a fatal error and
+drops the Python instance, after which a later call or ``fmi2FreeInstance`` can crash the
+host process. So every callback here catches, logs the traceback at error level and answers
+with a status instead:
+
+* ``do_step`` returns False, which pythonfmu reports as ``fmi2Discard`` (it has no other way
+  to say fmi2Error from Python). A non-finite input refuses the step and leaves the state as
+  it was (the host may fix the input and step again); an internal failure latches, and every
+  later step is refused with the original reason.
+* initialisation errors (``exit_initialization_mode``) are logged there and latch, so the
+  first ``doStep`` is refused.
+* setters and getters never raise; a setter failure latches like an internal failure.
+
+It also adds what pythonfmu's ``Real`` cannot express: ``unit``, ``min``, ``max`` on every
+variable, the ``<UnitDefinitions>`` element and ``<InitialUnknowns>`` (so fmpy's validation is
+clean), and internal state (integrator, latches, warm starts) in the FMU state.
+"""
+from __future__ import annotations
+
+import math
+import traceback
+from typing import Any, Optional
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+from .units import base_unit_attributes
+
+_CAUSALITY = {
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "parameter": Fmi2Causality.parameter,
+    "local": Fmi2Causality.local,
+}
+_INTERNAL_STATE_KEY = "__internal_state__"
+
+
+class SafeSlave(Fmi2Slave):
+    """Base class of every FMU here. Subclasses implement the ``on_*`` hooks, not the callbacks."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._meta: dict[str, dict[str, Any]] = {}
+        self._failure: Optional[str] = None
+
+    # ----------------------------------------------------------------- declaration
+    def declare(self, name: str, causality: str, start: Any, description: str, unit: str | None = None,
+                min: float | None = None, max: float | None = None, tunable: bool = False) -> None:
+        """Register variable ``name`` (stored as the attribute of that name) with its metadata.
+
+        The type follows ``start``: bool -> Boolean, int -> Integer, float -> Real, str -> String.
+        Parameters are fixed unless ``tunable``; outputs are calculated (listed in InitialUnknowns).
+        """
+        setattr(self, name, start)
+        kw: dict[str, Any] = {"causality": _CAUSALITY[causality], "description": description}
+        if causality == "parameter":
+            kw["variability"] = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
+        if causality == "output":
+            kw["initial"] = Fmi2Initial.calculated
+        kind = {bool: Boolean, int: Integer, float: Real, str: String}[type(start)]
+        if kind is not Real and causality != "parameter":
+            kw["variability"] = Fmi2Variability.discrete
+        if kind is Real and causality != "output":
+            kw["start"] = float(start)
+        self.register_variable(kind(name, **kw))
+        self._meta[name] = {"unit": unit, "min": min, "max": max, "kind": kind.__name__}
+
+    def on_exit_initialization(self) -> None:
+        """Validate parameters and set up; raise ValueError with a message on bad input."""
+
+    def on_step(self, t: float, h: float) -> None:
+        """Advance from t to t + h; raise ``InputError`` to refuse a step without latching."""
+        raise NotImplementedError
+
+    def on_terminate(self) -> None:
+        """Release resources."""
+
+    def internal_state(self) -> dict[str, Any]:
+        """JSON-able copy of state that is not a registered variable (saved in the FMU state)."""
+        return {}
+
+    def restore_internal_state(self, state: dict[str, Any]) -> None:
+        """Inverse of :meth:`internal_state`."""
+
+    # ----------------------------------------------------------------- helpers
+    def error(self, message: str) -> None:
+        self.log(f"[{self.instance_name}] {message}", Fmi2Status.error)
+
+    def warning(self, message: str) -> None:
+        self.log(f"[{self.instance_name}] {message}", Fmi2Status.warning)
+
+    def info(self, message: str) -> None:
+        self.log(f"[{self.instance_name}] {message}", Fmi2Status.ok)
+
+    def first_nonfinite(self, causality: str) -> Optional[str]:
+        """Name of the first Real variable of this causality whose value is not finite."""
+        for var in self.vars.values():
+            if var.causality == _CAUSALITY[causality] and isinstance(var, Real):
+                value = getattr(self, var.name)
+                if not isinstance(value, (int, float)) or not math.isfinite(value):
+                    return var.name
+        return None
+
+    def check_range(self, name: str) -> None:
+        """Raise InputError if variable ``name`` lies outside its declared [min, max]."""
+        meta, value = self._meta[name], getattr(self, name)
+        lo, hi = meta["min"], meta["max"]
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise InputError(f"{name} = {value!r} is outside its range [{lo}, {hi}] {meta['unit'] or ''}")
+
+    def _latch(self, where: str, exc: BaseException) -> None:
+        self._failure = f"{where} failed: {exc}"
+        self.error(f"{self._failure}\n{traceback.format_exc()}")
+
+    # ----------------------------------------------------------------- FMI callbacks
+    def exit_initialization_mode(self):
+        try:
+            name = self.first_nonfinite("parameter") or self.first_nonfinite("input")
+            if name is not None:
+                raise ValueError(f"{name} = {getattr(self, name)!r} is not finite")
+            self.on_exit_initialization()
+        except Exception as exc:  # noqa: BLE001 - must not reach pythonfmu
+            self._latch("initialisation", exc)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._failure is not None:
+            self.error(f"step at t = {current_time} refused: instance failed earlier ({self._failure})")
+            return False
+        try:
+            name = self.first_nonfinite("input")
+            if name is not None:
+                raise InputError(f"input {name} = {getattr(self, name)!r} is not finite")
+            self.on_step(current_time, step_size)
+            return True
+        except InputError as exc:
+            self.error(f"step at t = {current_time} refused, state unchanged: {exc}")
+            return False
+        except Exception as exc:  # noqa: BLE001
+            self._latch(f"step at t = {current_time}", exc)
+            return False
+
+    def terminate(self):
+        try:
+            self.on_terminate()
+        except Exception as exc:  # noqa: BLE001
+            self._latch("terminate", exc)
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        try:
+            super().setup_experiment(start_time, stop_time, tolerance)
+        except Exception as exc:  # noqa: BLE001
+            self._latch("setupExperiment", exc)
+
+    def enter_initialization_mode(self):
+        try:
+            super().enter_initialization_mode()
+        except Exception as exc:  # noqa: BLE001
+            self._latch("enterInitializationMode", exc)
+
+    def _safe_set(self, setter, vrs, values):
+        try:
+            setter(vrs, values)
+        except Exception as exc:  # noqa: BLE001
+            self._latch(f"setting value references {list(vrs)}", exc)
+
+    def _safe_get(self, getter, vrs, default):
+        try:
+            return getter(vrs)
+        except Exception as exc:  # noqa: BLE001
+            self._latch(f"getting value references {list(vrs)}", exc)
+            return [default] * len(vrs)
+
+    def set_real(self, vrs, values):
+        self._safe_set(super().set_real, vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._safe_set(super().set_integer, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._safe_set(super().set_boolean, vrs, values)
+
+    def set_string(self, vrs, values):
+        self._safe_set(super().set_string, vrs, values)
+
+    def get_real(self, vrs):
+        return self._safe_get(super().get_real, vrs, 0.0)
+
+    def get_integer(self, vrs):
+        return self._safe_get(super().get_integer, vrs, 0)
+
+    def get_boolean(self, vrs):
+        return self._safe_get(super().get_boolean, vrs, False)
+
+    def get_string(self, vrs):
+        return self._safe_get(super().get_string, vrs, "")
+
+    def _get_fmu_state(self):
+        try:
+            state = super()._get_fmu_state()
+            state[_INTERNAL_STATE_KEY] = self.internal_state()
+            state["__failure__"] = self._failure
+            return state
+        except Exception as exc:  # noqa: BLE001
+            self._latch("getFMUstate", exc)
+            return {}
+
+    def _set_fmu_state(self, state):
+        try:
+            state = dict(state)
+            internal = state.pop(_INTERNAL_STATE_KEY, {})
+            self._failure = state.pop("__failure__", None)
+            super()._set_fmu_state(state)
+            self.restore_internal_state(internal)
+        except Exception as exc:  # noqa: BLE001
+            self._latch("setFMUstate", exc)
+
+    # ----------------------------------------------------------------- model description
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu's signature
+        root = super().to_xml(model_options)
+        units = sorted({m["unit"] for m in self._meta.values() if m["unit"]})
+        if units:
+            unit_defs = Element("UnitDefinitions")
+            for unit in units:
+                SubElement(SubElement(unit_defs, "Unit", name=unit), "BaseUnit", base_unit_attributes(unit))
+            position = list(root).index(root.find("CoSimulation")) + 1
+            root.insert(position, unit_defs)
+        for sv in root.find("ModelVariables"):
+            meta = self._meta.get(sv.get("name"))
+            if meta is None:
+                continue
+            typed = sv[0]
+            for key in ("unit", "min", "max"):
+                if meta[key] is not None:
+                    typed.set(key, str(meta[key]))
+        structure = root.find("ModelStructure")
+        outputs = structure.find("Outputs")
+        if outputs is not None:
+            initial = SubElement(structure, "InitialUnknowns")
+            for unknown in outputs:
+                SubElement(initial, "Unknown", index=unknown.get("index"))
+        return root
+
+
+class InputError(ValueError):
+    """A bad input for this step: the step is refused, nothing latches, the state is kept."""

@@ -1,0 +1,17 @@
+"""Shared fixtures: the FMUs are built once per test session (skipped when up to date)."""
+from __future__ import annotations
+
+import pytest
+
+from cosim.build import ensure_built
+
+
+@pytest.fixture(scope="session")
+def fmus():
+    """Paths of all built FMUs, by name."""
+    return ensure_built()
+
+
+@pytest.fixture(scope="session")
+def plant_fmu():
+    return ensure_built(["AUVPlant"])["AUVPlant"]
