@@ -1,0 +1,61 @@
+"""An in-process closed loop of plant and controller with the co-simulation's timing.
+
+The same one-sample delay as the Jacobi master: the command computed from the measurement at
+t_k is applied over [t_{k+1}, t_{k+2}]. Used by the benchmark (where FMI overhead would blur
+the solver timing) and by fast tests; the FMU tests and the master exercise the FMUs themselves.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from fmu_controller.signals import FaultInfo, Measurement
+from fmu_controller.supervisor import Supervisor
+from fmu_plant.plant import AUVPlantModel
+
+
+@dataclass(frozen=True)
+class StuckRudder:
+    """The rudder sticks at ``alpha`` [rad] from ``time`` [s] on."""
+
+    time: float
+    alpha: float
+
+
+def run(supervisor: Supervisor, plant: AUVPlantModel, stop_time: float, T_m: float,
+        psi_ref: Callable[[np.ndarray], float], fault: StuckRudder | None = None,
+        h: float = 0.01) -> pd.DataFrame:
+    """Closed loop for ``stop_time`` s; one row per sample with state, commands and diagnostics."""
+    command = np.array([0.0, 0.0, T_m, 0.0])
+    applied_rudder = 0.0
+    rows = []
+    for k in range(int(round(stop_time / h))):
+        t = k * h
+        stuck = fault is not None and t >= fault.time - 1e-9
+        alpha = fault.alpha if stuck else 0.0
+        state = plant.state.copy()
+        ref = psi_ref(state)
+        meas = Measurement(t, *state, applied_rudder)
+        start = time.perf_counter()
+        cmd, known = supervisor.sample(meas, ref, FaultInfo(stuck, alpha))
+        elapsed = time.perf_counter() - start
+        Theta = plant.applied_actuators(command, stuck, alpha)  # the command on its way
+        plant.step(t, h, Theta, np.zeros(3))
+        applied_rudder = Theta[3]
+        command = np.array([cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd])
+        rows.append((t, *state, ref, cmd.T1, cmd.T2, cmd.delta_R_cmd, cmd.cost, cmd.status,
+                     known.rudder_stuck, known.alpha, elapsed))
+    return pd.DataFrame(rows, columns=["time", "x", "y", "psi", "u", "v", "r", "psi_ref", "T1", "T2",
+                                       "delta_R_cmd", "cost", "status", "fault_detected", "fault_angle_est",
+                                       "solve_time"])
+
+
+def heading_error_deg(df: pd.DataFrame) -> np.ndarray:
+    """ssa(psi - psi_ref) in degrees."""
+    e = (df["psi"].to_numpy() - df["psi_ref"].to_numpy() + math.pi) % (2 * math.pi) - math.pi
+    return np.degrees(e)

@@ -1,0 +1,119 @@
+"""The one port contract of every heading-controller FMU (FTMPC.fmu, BFTC.fmu).
+
+inputs      x, y [m], psi [rad], u, v [m/s], r [rad/s], delta_R_meas [rad], psi_ref [rad];
+            fault_rudder_stuck (Boolean), fault_rudder_angle [rad] (read only when fault_info = "oracle")
+outputs     T1, T2, T3 [N], delta_R_cmd [rad]; solve_time [s], cost [1], status (Integer, 0 = solved),
+            fault_detected (Boolean), fault_angle_est [rad]
+parameters  Tm [N], horizon, sample_time [s], fault_tolerant, fault_info ("detect" | "oracle"),
+            weights, disturbance bound d_bar_*, detection threshold and persistence
+
+Swapping FTMPC.fmu for BFTC.fmu in a system needs no other change.
+
+Loop timing: in co-simulation the command computed in doStep(t_k -> t_k + h) from the inputs
+at t_k reaches the plant at t_k + h (Jacobi coupling, and Gauss-Seidel with the plant stepped
+first). Each controller therefore plans from the state predicted one sample ahead with the
+command already on its way (see ``delay_compensation``), so its commands suit the instant at
+which they are applied.
+
+The controller computes once per ``sample_time``; a communication step that is a multiple of
+it runs several samples; a step that is not aligned is refused with a message.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from fmu_common.slave import InputError, SafeSlave
+from fmu_controller.detection import RudderStuckDetector
+from fmu_controller.signals import FaultInfo, Measurement
+from fmu_controller.supervisor import Supervisor
+
+_MEAS = (("x", "m", "north position"), ("y", "m", "east position"), ("psi", "rad", "heading (continuous)"),
+         ("u", "m/s", "surge speed"), ("v", "m/s", "sway speed"), ("r", "rad/s", "yaw rate"),
+         ("delta_R_meas", "rad", "measured (applied) rudder angle"),
+         ("psi_ref", "rad", "reference heading from guidance"))
+
+
+class ControllerSlave(SafeSlave):
+    """Common ports, sampling, fault information and diagnostics. Subclasses supply the law."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, unit, text in _MEAS:
+            self.declare(name, "input", 0.0, text, unit)
+        self.declare("fault_rudder_stuck", "input", False, "oracle: rudder is stuck (fault_info = oracle)")
+        self.declare("fault_rudder_angle", "input", 0.0, "oracle: stuck rudder angle alpha (fault_info = oracle)",
+                     "rad", min=-math.pi / 6, max=math.pi / 6)
+        self.declare("Tm", "parameter", 50.0, "constant main-thruster force T3 = Tm (eq. 7)", "N", min=0.0, max=150.0)
+        self.declare("horizon", "parameter", 10, "prediction horizon N (steps)")
+        self.declare("sample_time", "parameter", 0.01, "controller sampling period T", "s")
+        self.declare("fault_tolerant", "parameter", True,
+                     "reconfigure on a rudder fault (false: conventional controller that never does)")
+        self.declare("fault_info", "parameter", "detect",
+                     "where fault knowledge comes from: 'detect' (residual detector) or 'oracle' (inputs)")
+        self.declare("detect_threshold", "parameter", math.radians(0.25),
+                     "rudder-angle residual threshold of the detector", "rad")
+        self.declare("detect_persistence", "parameter", 3, "consecutive samples above threshold to declare a fault")
+        for ch, unit, amp in (("X", "N", 0.5), ("Y", "N", 0.3), ("N", "N.m", 0.5)):
+            self.declare(f"d_bar_{ch}", "parameter", amp, f"disturbance bound |d_{ch}| <= d_bar_{ch}", unit)
+        self.declare_law_parameters()
+        for name, unit, text in (("T1", "N", "auxiliary thruster #1 command"),
+                                 ("T2", "N", "auxiliary thruster #2 command"),
+                                 ("T3", "N", "main thruster command"),
+                                 ("delta_R_cmd", "rad", "rudder angle command")):
+            self.declare(name, "output", 0.0, text, unit)
+        self.declare("solve_time", "output", 0.0, "wall time of this step's computation", "s")
+        self.declare("cost", "output", 0.0, "optimal cost J of this step (0 for BFTC)")
+        self.declare("status", "output", 0, "0 solved, 1 solver fallback used, 2 demand beyond the actuators")
+        self.declare("fault_detected", "output", False, "a rudder-stuck fault is known to the controller")
+        self.declare("fault_angle_est", "output", 0.0, "estimated (or oracle) stuck rudder angle", "rad")
+        self._supervisor = None
+
+    # -------------------------------------------------------------- for subclasses
+    def declare_law_parameters(self) -> None:
+        """Declare the law's own parameters (weights, gains)."""
+
+    def make_law(self):
+        """Return the control law object (with ``step(meas, psi_ref, fault) -> Command``)."""
+        raise NotImplementedError
+
+    # -------------------------------------------------------------- FMI hooks
+    def on_exit_initialization(self):
+        if self.fault_info not in ("detect", "oracle"):
+            raise ValueError(f"fault_info = {self.fault_info!r}; use 'detect' or 'oracle'")
+        if not (self.sample_time > 0):
+            raise ValueError(f"sample_time = {self.sample_time} must be > 0")
+        if self.horizon < 1:
+            raise ValueError(f"horizon = {self.horizon} must be >= 1")
+        detector = RudderStuckDetector(threshold=self.detect_threshold, persistence=int(self.detect_persistence))
+        self._supervisor = Supervisor(self.make_law(), self.fault_info, bool(self.fault_tolerant), detector)
+        self.T3 = float(self.Tm)
+
+    def on_step(self, t, h):
+        if self.fault_info == "oracle" and self.fault_rudder_stuck:
+            self.check_range("fault_rudder_angle")
+        n = h / self.sample_time
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            raise InputError(f"communication step {h} s is not a multiple of sample_time {self.sample_time} s")
+        for _ in range(int(round(n))):
+            self._sample(t)
+            t += self.sample_time
+
+    def _sample(self, t: float) -> None:
+        start = time.perf_counter()
+        meas = Measurement(t, self.x, self.y, self.psi, self.u, self.v, self.r, self.delta_R_meas)
+        oracle = FaultInfo(bool(self.fault_rudder_stuck), float(self.fault_rudder_angle))
+        cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle)
+        self.fault_detected = known.rudder_stuck
+        self.fault_angle_est = known.alpha if known.rudder_stuck else 0.0
+        self.T1, self.T2, self.T3, self.delta_R_cmd = cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd
+        self.cost, self.status = float(cmd.cost), int(cmd.status)
+        self.solve_time = time.perf_counter() - start
+
+    def internal_state(self) -> dict[str, Any]:
+        return {} if self._supervisor is None else self._supervisor.to_dict()
+
+    def restore_internal_state(self, state: dict[str, Any]) -> None:
+        if self._supervisor is not None and state:
+            self._supervisor.load(state)

@@ -1,0 +1,323 @@
+"""Fault-tolerant tube MPC (FTMPC), eqs. (16)-(30), and the conventional MPC as its special case.
+
+Per sample (T = sample_time):
+
+1. Delay compensation (loop timing): the command computed now reaches the plant one sample
+   later, so the state is first predicted one step ahead with the command already on its way.
+2. Linearise the lateral model (``lateral.LateralModel``, from ``auv_model``) at that state and
+   discretise it (ZOH) -> z+ = A z + B Theta_sel + c. With a known rudder-stuck fault the
+   stuck rudder's force tau_c (eq. 9) sits in c and only Theta_f = [T1, T2] is optimised
+   (eqs. 10-12, 28); otherwise the healthy set [T1, T2, delta_R] is (conventional MPC, and FTMPC
+   before a fault).
+3. Solve the nominal tube MPC as a dense condensed QP (CasADi ``conic``, qpOASES by default):
+
+       min  sum_i 1/2 zb_i' Q zb_i + 1/2 taub_i' R taub_i + 1/2 Thb_i' R_Theta Thb_i
+            + 1/2 zb_N' P zb_N + rho/2 sigma^2 + rho_1 sigma                       (eqs. 24, 27)
+       s.t. zb_{i+1} = A zb_i + B Thb_i + c                                           (eq. 17)
+            z - zb_0 in S_K(inf)   (box; Mayne, Seron & Rakovic 2005: zb_0 is optimised)
+            Thb_i in U - K S_K(inf)   (tightened box, eq. 21 / 28)
+            |zb_N| <= b_Omega + sigma, sigma >= 0   (a box inside Omega(eps), eq. 25, softened)
+
+   taub = B_tau,sel Thb is the lateral force of the optimised actuators (R_tau = B' R B, eq. 27).
+   R_Theta is a small Bryson-scaled weight on each actuator (our addition) that makes the split
+   between thrusters and rudder unique; sigma softens the terminal set because a 0.1-0.3 s
+   horizon cannot reach Omega(eps) during a 90 deg heading change.
+4. Apply Theta = Thb_0 + K (z - zb_0) (eq. 18), clipped to the actuator limits.
+
+On a solver failure the shifted previous plan plus the ancillary law is applied and
+``status`` = 1; with no previous plan the ancillary LQR law alone.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from auv_model import model
+from auv_model.parameters import AUVParameters, TABLE1
+from fmu_controller.lateral import FAULT_INPUTS, HEALTHY_INPUTS, LateralModel, steady_surge_speed
+from fmu_controller.signals import STATUS_FALLBACK, STATUS_SOLVED, Command, FaultInfo, Measurement
+from fmu_controller.tube import Tube, make_tube
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Tuning of the (FT)MPC. Weights follow Bryson's rule (1 / acceptable value^2)."""
+
+    horizon: int = 10
+    """prediction horizon N [steps]"""
+    sample_time: float = 0.01
+    """sampling period T [s]"""
+    T_m: float = 50.0
+    """constant main-thruster force T3 = Tm [N]"""
+    q_psi: float = 1.0 / math.radians(1.0) ** 2
+    """heading-error weight [1/rad^2]: 1 deg acceptable"""
+    q_v: float = 1.0 / 0.5 ** 2
+    """sway-speed weight [s^2/m^2]: 0.5 m/s acceptable"""
+    q_r: float = 1.0 / math.radians(5.0) ** 2
+    """yaw-rate weight [s^2/rad^2]: 5 deg/s acceptable"""
+    r_Y: float = 1.0 / 100.0 ** 2
+    """sway-force weight of R (eq. 24) [1/N^2]: 100 N acceptable"""
+    r_N: float = 1.0 / 67.0 ** 2
+    """yaw-moment weight of R (eq. 24) [1/(N m)^2]: the thrusters' full moment 2 L T_max"""
+    rho_Theta: float = 0.01
+    """scale of the Bryson weight on each actuator (fraction of its range), for a unique split"""
+    rho_terminal: float = 1e6
+    """quadratic penalty on the terminal-set slack"""
+    d_bar: tuple[float, float, float] = (0.5, 0.3, 0.5)
+    """disturbance bound per channel [N, N, N m] (eq. 3)"""
+    moves: int = 10
+    """free input moves over the horizon (move blocking; each held ceil(N / moves) steps)"""
+    relin_tol: tuple[float, float, float] = (0.05, 0.02, 0.01)
+    """re-linearise when u [m/s], v [m/s] or r [rad/s] moved more than this since the last time"""
+    solver: str = "daqp"
+    """CasADi conic plugin (dense QP solver)"""
+    max_iter: int = 1000
+    """QP iteration (working-set recalculation) limit"""
+
+    def __post_init__(self):
+        if self.horizon < 1 or not self.sample_time > 0:
+            raise ValueError(f"horizon must be >= 1 and sample_time > 0 (got {self.horizon}, {self.sample_time})")
+        if min(self.q_psi, self.q_v, self.q_r, self.r_Y, self.r_N, self.rho_Theta) <= 0:
+            raise ValueError("all MPC weights must be > 0")
+        if any(d < 0 for d in self.d_bar):
+            raise ValueError(f"disturbance bounds must be >= 0, got {self.d_bar}")
+
+
+@dataclass
+class _Mode:
+    """Everything that depends on the optimised input set (healthy or rudder stuck)."""
+
+    inputs: tuple[int, ...]
+    tube: Tube
+    lb: np.ndarray      # actuator limits of the selected inputs
+    ub: np.ndarray
+    R_Theta: np.ndarray
+    solver: ca.Function
+    blocking: np.ndarray                    # maps the free moves to the N-step input sequence
+    move_lengths: np.ndarray                # diag(steps each move is held)
+    state_weights: np.ndarray               # blockdiag(Q, ..., Q, P) over zb_0..zb_N
+    condensed: "_Condensed | None" = None   # QP matrices at the last linearisation
+    plan: np.ndarray | None = None          # previous optimal decision vector
+    z_nominal_next: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class _Condensed:
+    key: np.ndarray     # (u, v, r) of the linearisation
+    A: np.ndarray
+    B: np.ndarray
+    powers: np.ndarray  # A^0 .. A^N
+    Phi: np.ndarray
+    Gam: np.ndarray
+    WS: np.ndarray      # state weights times S
+    H: np.ndarray
+    A_g: np.ndarray
+
+
+class TubeMPC:
+    """The FTMPC law. ``fault_tolerant=False`` gives the conventional MPC (never reconfigures)."""
+
+    def __init__(self, settings: MPCSettings = MPCSettings(), params: AUVParameters = TABLE1):
+        self.s, self.p = settings, params
+        self.lateral = LateralModel(params, settings.sample_time)
+        self.u_op = steady_surge_speed(settings.T_m, params)
+        self.Q = np.diag([settings.q_psi, settings.q_v, settings.q_r])
+        self.R_tau = np.diag([settings.r_Y, settings.r_N])
+        full_lb = np.array(params.Theta_min)
+        full_ub = np.array(params.Theta_max)
+        self.modes = {
+            "healthy": self._make_mode(HEALTHY_INPUTS, 0.0, full_lb, full_ub),
+            "fault": self._make_mode(FAULT_INPUTS, 0.0, full_lb, full_ub),
+        }
+        self.last_Theta = np.array([0.0, 0.0, settings.T_m, 0.0])
+        self.fallbacks = 0
+
+    # ------------------------------------------------------------------ set-up
+    def _force_map(self, u: float, inputs) -> np.ndarray:
+        """[F_Y, N] rows of B_tau(u) for the selected inputs (eq. 5)."""
+        return model.B_tau(u, self.p)[1:, list(inputs)]
+
+    def _make_mode(self, inputs, delta0, full_lb, full_ub) -> _Mode:
+        s = self.s
+        Theta0 = np.array([0.0, 0.0, s.T_m, delta0])
+        lin = self.lateral.discretise(np.zeros(3), Theta0, self.u_op, inputs)
+        Bt = self._force_map(self.u_op, inputs)
+        ranges = np.maximum(np.abs(full_lb), np.abs(full_ub))[list(inputs)]
+        R_Theta = s.rho_Theta * np.diag(1.0 / ranges ** 2)
+        R = Bt.T @ self.R_tau @ Bt + R_Theta
+        w_bar = np.abs(self.lateral.disturbance_map(self.u_op)) @ np.asarray(s.d_bar)
+        w_bar = np.maximum(w_bar, 1e-9)  # keep W full-dimensional when a bound is zero
+        lb, ub = full_lb[list(inputs)], full_ub[list(inputs)]
+        tube = make_tube(lin.A, lin.B, self.Q, R, w_bar, lb, ub)
+        blocking = self._blocking(len(inputs))
+        n_w = blocking.shape[1] + 3 + 1
+        qp = {"h": ca.Sparsity.dense(n_w, n_w), "a": ca.Sparsity.dense(6, n_w)}
+        opts = {"error_on_fail": False}
+        if s.solver == "qpoases":
+            opts.update({"printLevel": "none", "nWSR": s.max_iter, "sparse": False})
+        elif s.solver == "daqp":
+            opts.update({"daqp": {"iter_limit": s.max_iter}})
+        elif s.solver == "osqp":
+            opts.update({"osqp": {"verbose": False, "max_iter": s.max_iter}})
+        solver = ca.conic(f"mpc_{len(inputs)}", s.solver, qp, opts)
+        state_weights = np.kron(np.eye(s.horizon + 1), self.Q)
+        state_weights[-3:, -3:] = tube.P
+        steps_per_move = blocking[::len(inputs), ::len(inputs)].sum(axis=0)
+        return _Mode(tuple(inputs), tube, lb, ub, R_Theta, solver, blocking, np.diag(steps_per_move),
+                     state_weights)
+
+    def _blocking(self, m: int) -> np.ndarray:
+        """(N m, n_moves m) 0/1 matrix holding each free move for ceil(N / moves) steps."""
+        N = self.s.horizon
+        n_moves = min(N, max(1, self.s.moves))
+        length = math.ceil(N / n_moves)
+        n_moves = math.ceil(N / length)
+        Tb = np.zeros((N, n_moves))
+        Tb[np.arange(N), np.arange(N) // length] = 1.0
+        return np.kron(Tb, np.eye(m))
+
+    # ------------------------------------------------------------------ per sample
+    def step(self, meas: Measurement, psi_ref: float, fault: FaultInfo) -> Command:
+        s = self.s
+        mode = self.modes["fault" if fault.rudder_stuck else "healthy"]
+        inputs = mode.inputs
+        u = float(meas.u)
+        z = np.array([float(model.ssa(meas.psi - psi_ref)), meas.v, meas.r])
+        Theta_on_way = self.last_Theta.copy()
+        if fault.rudder_stuck:
+            Theta_on_way[3] = fault.alpha
+        sel = list(inputs)
+        z_pred = np.array(self.lateral.F(z, Theta_on_way, u)).ravel()   # command on its way
+        cond = self._condensed(mode, z_pred, Theta_on_way, u)
+        F_next = np.array(self.lateral.F(z_pred, Theta_on_way, u)).ravel()
+        c = F_next - cond.A @ z_pred - cond.B @ Theta_on_way[sel]        # exact at z_pred
+        g, lba, uba, lbx, ubx, Lam, J_const = self._qp_vectors(cond, c, z_pred, mode)
+        status, cost = STATUS_SOLVED, 0.0
+        sol = None
+        if np.all(np.isfinite(g)) and np.all(np.isfinite(lbx)) and np.all(np.isfinite(cond.H)):
+            sol = mode.solver(h=cond.H, g=g, a=cond.A_g, lba=lba, uba=uba, lbx=lbx, ubx=ubx,
+                              x0=self._warm_start(mode, len(g)))
+        ok = sol is not None and mode.solver.stats()["success"] and np.all(np.isfinite(np.array(sol["x"])))
+        m = len(inputs)
+        if ok:
+            w = np.array(sol["x"]).ravel()
+            mode.plan = w
+            nU = mode.blocking.shape[1]
+            Thb0, zb0 = w[:m], w[nU:nU + 3]
+            mode.z_nominal_next = cond.Phi[0:3] @ zb0 + cond.Gam[0:3] @ w[:nU] + Lam[0:3]
+            Theta_sel = Thb0 + mode.tube.K @ (z_pred - zb0)
+            sigma = w[-1]
+            # J of eq. (27) (eq. 24 when healthy): the QP objective plus its constant, minus the slack penalty
+            cost = float(sol["cost"]) + J_const - self.s.rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma)
+        else:
+            status = STATUS_FALLBACK
+            self.fallbacks += 1
+            Theta_sel = self._fallback(mode, z_pred)
+        Theta_sel = np.clip(Theta_sel, mode.lb, mode.ub)
+        Theta = np.array([0.0, 0.0, s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
+        Theta[list(inputs)] = Theta_sel
+        if not np.all(np.isfinite(Theta)):  # last line of defence: never publish NaN
+            Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
+        self.last_Theta = Theta
+        return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), cost, status)
+
+    def _condensed(self, mode: _Mode, z: np.ndarray, Theta: np.ndarray, u: float) -> "_Condensed":
+        """The condensed QP matrices, re-linearised only when (u, v, r) moved by more than the
+        tolerances since the last linearisation (``relin_tol``); between re-linearisations the
+        affine term c is still computed exactly at every sample, so the first predicted step is
+        exact and only the Jacobians A, B are reused."""
+        key = np.array([u, z[1], z[2]])
+        cached = mode.condensed
+        if cached is not None and np.all(np.abs(key - cached.key) <= np.asarray(self.s.relin_tol)):
+            return cached
+        lin = self.lateral.discretise(z, Theta, u, mode.inputs)
+        mode.condensed = self._condense(lin.A, lin.B, u, mode, key)
+        return mode.condensed
+
+    def _condense(self, A, B, u, mode: _Mode, key) -> "_Condensed":
+        """Prediction matrices for w = [moves (n_moves x m), zb_0, sigma] and the QP's H and A.
+
+        Move blocking: the N-step input sequence is Tb @ moves, each move held for
+        ceil(N / n_moves) steps (at most ``moves`` free moves), which keeps the QP small.
+        """
+        s, N, m = self.s, self.s.horizon, len(mode.inputs)
+        Tb = mode.blocking                       # (N * m, n_moves * m)
+        nU = Tb.shape[1]
+        n_w = nU + 4
+        powers = np.empty((N + 1, 3, 3))
+        powers[0] = np.eye(3)
+        for k in range(N):
+            powers[k + 1] = A @ powers[k]
+        AkB = powers[:N] @ B                      # A^k B, shape (N, 3, m)
+        lag = np.subtract.outer(np.arange(N), np.arange(N))
+        blocks = np.where((lag >= 0)[:, :, None, None], AkB[np.clip(lag, 0, None)], 0.0)
+        Gam = blocks.transpose(0, 2, 1, 3).reshape(3 * N, N * m) @ Tb   # zb_{i+1} from the moves
+        Phi = powers[1:].reshape(3 * N, 3)                                # zb_{i+1} from zb_0
+        # all predicted states zb_0..zb_N as S w + s0
+        S = np.zeros((3 * (N + 1), n_w))
+        S[0:3, nU:nU + 3] = np.eye(3)
+        S[3:, :nU], S[3:, nU:nU + 3] = Gam, Phi
+        WS = mode.state_weights @ S
+        H = S.T @ WS
+        Bt = self._force_map(u, mode.inputs)
+        R_stage = Bt.T @ self.R_tau @ Bt + mode.R_Theta
+        H[:nU, :nU] += np.kron(mode.move_lengths, R_stage)   # = Tb' blockdiag(R_stage) Tb
+        H[-1, -1] += s.rho_terminal
+        H = 0.5 * (H + H.T)
+        # terminal set rows: zb_N - sigma <= b and zb_N + sigma >= -b
+        SN = S[-3:]
+        A_g = np.vstack([SN, SN])
+        A_g[:3, -1] -= 1.0
+        A_g[3:, -1] += 1.0
+        return _Condensed(key, A, B, powers, Phi, Gam, WS, H, A_g)
+
+    def _qp_vectors(self, cond: "_Condensed", c: np.ndarray, z_pred: np.ndarray, mode: _Mode):
+        """The per-sample parts of the QP: g, the constraint and variable bounds, and J's constant."""
+        N, m = self.s.horizon, len(mode.inputs)
+        nU = mode.blocking.shape[1]
+        Lam = np.cumsum(cond.powers[:N] @ c, axis=0).reshape(3 * N)   # zb_{i+1} from c
+        s0 = np.concatenate([np.zeros(3), Lam])
+        g = cond.WS.T @ s0
+        g[-1] += self.s.rho_terminal * 1e-3
+        sN, b, inf = s0[-3:], mode.tube.terminal_box, np.inf
+        n_moves = nU // m
+        lba = np.concatenate([np.full(3, -inf), -b - sN])
+        uba = np.concatenate([b - sN, np.full(3, inf)])
+        lbx = np.concatenate([np.tile(mode.tube.lb, n_moves), z_pred - mode.tube.s_bar, [0.0]])
+        ubx = np.concatenate([np.tile(mode.tube.ub, n_moves), z_pred + mode.tube.s_bar, [inf]])
+        J_const = 0.5 * s0 @ (mode.state_weights @ s0)
+        return g, lba, uba, lbx, ubx, Lam, J_const
+
+    def _warm_start(self, mode: _Mode, n_w: int) -> np.ndarray:
+        if mode.plan is None or len(mode.plan) != n_w:
+            return np.zeros(n_w)
+        return mode.plan.copy()
+
+    def _fallback(self, mode: _Mode, z_pred: np.ndarray) -> np.ndarray:
+        """Shifted previous plan plus the ancillary law; the ancillary LQR law with no plan."""
+        m = len(mode.inputs)
+        if mode.plan is None or mode.z_nominal_next is None:
+            return mode.tube.K @ z_pred
+        nU = mode.blocking.shape[1]
+        sequence = mode.blocking @ mode.plan[:nU]
+        Thb = sequence[m:2 * m] if self.s.horizon > 1 else sequence[:m]
+        Theta = Thb + mode.tube.K @ (z_pred - mode.z_nominal_next)
+        mode.plan = None  # the shift is used once; the next success re-seeds it
+        return Theta
+
+    # ------------------------------------------------------------------ FMU state
+    def to_dict(self) -> dict:
+        return {"last_Theta": self.last_Theta.tolist(), "fallbacks": self.fallbacks,
+                "plans": {k: (None if v.plan is None else v.plan.tolist()) for k, v in self.modes.items()},
+                "znext": {k: (None if v.z_nominal_next is None else v.z_nominal_next.tolist())
+                          for k, v in self.modes.items()}}
+
+    def load(self, d: dict) -> None:
+        self.last_Theta = np.array(d["last_Theta"])
+        self.fallbacks = d["fallbacks"]
+        for k, v in self.modes.items():
+            v.plan = None if d["plans"][k] is None else np.array(d["plans"][k])
+            v.z_nominal_next = None if d["znext"][k] is None else np.array(d["znext"][k])

@@ -1,0 +1,52 @@
+"""Signals exchanged between the controller FMUs and the algorithms inside them."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+STATUS_SOLVED = 0
+"""``status`` output: the optimal control problem was solved (BFTC: always 0)."""
+STATUS_FALLBACK = 1
+"""``status`` output: the solver failed; the shifted previous plan plus the ancillary law was applied."""
+STATUS_NOT_CONTROLLABLE = 2
+"""``status`` output: the remaining actuators cannot produce the demanded yaw moment (saturated)."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Plant outputs seen by a controller at one sample. SI units, radians."""
+
+    t: float
+    x: float
+    y: float
+    psi: float
+    u: float
+    v: float
+    r: float
+    delta_R_meas: float
+
+    @property
+    def state(self) -> np.ndarray:
+        """[x, y, psi, u, v, r]"""
+        return np.array([self.x, self.y, self.psi, self.u, self.v, self.r])
+
+
+@dataclass(frozen=True)
+class FaultInfo:
+    """What the controller believes about the rudder: stuck or not, and at which angle alpha."""
+
+    rudder_stuck: bool = False
+    alpha: float = 0.0
+
+
+@dataclass(frozen=True)
+class Command:
+    """A controller's output for the next sample interval."""
+
+    T1: float
+    T2: float
+    T3: float
+    delta_R_cmd: float
+    cost: float = 0.0
+    status: int = STATUS_SOLVED

@@ -1,0 +1,145 @@
+"""FTMPC: tube ingredients, prediction model, closed-loop behaviour, robustness."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from auv_model import TABLE1, model
+from cosim.closed_loop import StuckRudder, heading_error_deg, run
+from fmu_controller.ftmpc import MPCSettings, TubeMPC
+from fmu_controller.lateral import HEALTHY_INPUTS, LateralModel
+from fmu_controller.signals import STATUS_FALLBACK, FaultInfo, Measurement
+from fmu_controller.supervisor import Supervisor
+from fmu_plant.plant import AUVPlantModel, SinusoidalDisturbance
+
+EQ38 = SinusoidalDisturbance((0.5, 0.3, 0.5), (0.25 * math.pi, 0.2 * math.pi, 0.5 * math.pi), (0, math.pi / 2, 0))
+CASE1_FAULT = StuckRudder(1.5, math.radians(15))
+
+
+@pytest.fixture(scope="module")
+def law():
+    return TubeMPC(MPCSettings(horizon=10, T_m=50.0))
+
+
+@pytest.mark.parametrize("mode", ["healthy", "fault"])
+def test_tube_ingredients(law, mode):
+    tube = law.modes[mode].tube
+    assert max(abs(np.linalg.eigvals(tube.A_K))) < 1                 # A + B K is Schur
+    lin = law.lateral.discretise(np.zeros(3), np.array([0, 0, 50.0, 0]), law.u_op, law.modes[mode].inputs)
+    A, B, P, K = lin.A, lin.B, tube.P, tube.K
+    R = law._force_map(law.u_op, law.modes[mode].inputs)
+    R = R.T @ law.R_tau @ R + law.modes[mode].R_Theta
+    dare = A.T @ P @ A - A.T @ P @ B @ np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A) + law.Q
+    np.testing.assert_allclose(dare, P, rtol=1e-8)                    # P solves the DARE (eq. 23)
+    np.testing.assert_allclose(K, -np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A), rtol=1e-10)
+    lb, ub = law.modes[mode].lb, law.modes[mode].ub
+    assert np.all(tube.lb > lb) and np.all(tube.ub < ub) and np.all(tube.lb < tube.ub)   # tightened inside
+    # Omega(eps) is invariant under K and keeps K z inside the tightened bounds (sampled points)
+    rng = np.random.default_rng(0)
+    L = np.linalg.cholesky(np.linalg.inv(P))
+    for _ in range(2000):
+        d = rng.normal(size=3)
+        z = L @ (d / np.linalg.norm(d)) * math.sqrt(2) * tube.eps * rng.uniform() ** (1 / 3)
+        assert 0.5 * z @ P @ z <= tube.eps ** 2 * (1 + 1e-9)
+        z_next = tube.A_K @ z
+        assert 0.5 * z_next @ P @ z_next <= 0.5 * z @ P @ z + 1e-15
+        assert np.all(K @ z >= tube.lb - 1e-9) and np.all(K @ z <= tube.ub + 1e-9)
+    # the terminal box lies inside Omega(eps): check its vertices
+    for signs in np.array(np.meshgrid(*[[-1, 1]] * 3)).T.reshape(-1, 3):
+        v = signs * tube.terminal_box
+        assert 0.5 * v @ P @ v <= tube.eps ** 2 * (1 + 1e-9)
+
+
+def test_error_under_extreme_disturbances_stays_in_the_S_K_box(law):
+    tube = law.modes["fault"].tube
+    rng = np.random.default_rng(1)
+    e = np.zeros(3)
+    for _ in range(5000):
+        e = tube.A_K @ e + rng.choice([-1.0, 1.0], size=3) * tube.w_bar
+        assert np.all(np.abs(e) <= tube.s_bar * (1 + 1e-9))
+
+
+def test_prediction_model_matches_independent_integration(law):
+    """One sampling period of the lateral model vs solve_ivp of eq. (4) with u held."""
+    lat = law.lateral
+    z0, Theta, u = np.array([0.1, 0.3, -0.2]), np.array([20.0, -10.0, 50.0, 0.2]), 2.0
+    tau = model.tau_from_Theta(u, Theta)
+
+    def rhs(t, z):
+        nd = model.nu_dot(np.array([u, z[1], z[2]]), tau, np.zeros(3))
+        return [z[2], nd[1], nd[2]]
+    ref = solve_ivp(rhs, (0, 0.01), z0, rtol=1e-12, atol=1e-12).y[:, -1]
+    # RK4 with two sub-steps over T = 0.01 s: local error ~1e-7 on the fast yaw mode
+    np.testing.assert_allclose(np.array(lat.F(z0, Theta, u)).ravel(), ref, atol=1e-6)
+    lin = lat.discretise(z0, Theta, u, HEALTHY_INPUTS)        # affine model exact at its point
+    np.testing.assert_allclose(lin.A @ z0 + lin.B @ Theta[list(HEALTHY_INPUTS)] + lin.c, ref, atol=1e-6)
+
+
+def _loop(tolerant, fault_info="oracle", fault=CASE1_FAULT, stop=8.0, horizon=10, T_m=50.0, psi_ref=0.0, dist=EQ38):
+    sup = Supervisor(TubeMPC(MPCSettings(horizon=horizon, T_m=T_m)), fault_info, tolerant)
+    ref = (lambda s: psi_ref) if not callable(psi_ref) else psi_ref
+    return run(sup, AUVPlantModel(disturbance=dist), stop, T_m, ref, fault)
+
+
+def test_ftmpc_holds_heading_without_fault():
+    df = _loop(True, fault=None, stop=5.0)
+    assert np.max(np.abs(heading_error_deg(df))) < 1.0
+    assert df["status"].eq(0).all()
+
+
+@pytest.mark.parametrize("fault_info", ["oracle", "detect"])
+def test_ftmpc_recovers_where_conventional_mpc_does_not(fault_info):
+    ft = _loop(True, fault_info)
+    mpc = _loop(False, fault_info)
+    e_ft, e_mpc = np.abs(heading_error_deg(ft)), np.abs(heading_error_deg(mpc))
+    after = ft["time"].to_numpy() >= 4.0
+    assert np.max(e_ft[after]) < 1.0                          # FTMPC within 1 deg after the fault
+    assert np.mean(e_mpc[after]) > 5 * np.mean(e_ft[after])   # conventional MPC keeps an offset
+    assert abs(np.mean(heading_error_deg(mpc)[after])) > 0.2  # a steady heading error, not noise
+    # the stuck rudder's moment is carried by the thrusters: N_f = -N_c (eqs. 8, 9)
+    u = ft["u"].to_numpy()[after]
+    N_f = TABLE1.L1 * ft["T1"].to_numpy()[after] - TABLE1.L2 * ft["T2"].to_numpy()[after]
+    N_c = TABLE1.N_uud * u ** 2 * CASE1_FAULT.alpha
+    assert abs(np.mean(N_f + N_c)) < 0.1 * abs(np.mean(N_c))
+
+
+def test_detection_delay_is_bounded_and_alpha_estimated():
+    df = _loop(True, "detect", stop=3.0)
+    detected = df[df["fault_detected"]]
+    assert not detected.empty
+    delay = detected["time"].iloc[0] - CASE1_FAULT.time
+    assert 0 <= delay <= 0.05   # persistence 3 samples + the one-sample loop delay
+    assert detected["fault_angle_est"].iloc[-1] == pytest.approx(CASE1_FAULT.alpha, abs=1e-12)
+
+
+@pytest.mark.parametrize("case", ["case1", "case2"])
+def test_detector_never_fires_on_a_healthy_run(case):
+    if case == "case1":
+        df = _loop(True, "detect", fault=None, stop=6.0)
+    else:
+        dist = SinusoidalDisturbance((0.3, 0.3, 0.2), (0.3 * math.pi,) * 3, (0, math.pi / 2, 0))
+        df = _loop(True, "detect", fault=None, stop=25.0, horizon=20, T_m=70.0, dist=dist,
+                   psi_ref=lambda s: 0.0 if s[0] <= 55 else -math.pi / 2)
+        assert heading_error_deg(df)[-1] == pytest.approx(0.0, abs=1.0)  # the turn happened
+    assert not df["fault_detected"].any()
+
+
+def test_solver_failure_falls_back_and_stays_finite():
+    law = TubeMPC(MPCSettings(horizon=10, max_iter=1))
+    meas = Measurement(0.0, 0, 0, 0.3, 2.5, 0.1, 0.05, 0.0)
+    for _ in range(3):
+        cmd = law.step(meas, 0.0, FaultInfo())
+        assert cmd.status == STATUS_FALLBACK
+        assert all(math.isfinite(v) for v in (cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd, cmd.cost))
+        assert -50 <= cmd.T1 <= 50 and -50 <= cmd.T2 <= 50
+    assert law.fallbacks == 3
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="horizon"):
+        MPCSettings(horizon=0)
+    with pytest.raises(ValueError, match="weights"):
+        MPCSettings(q_psi=-1.0)
+    with pytest.raises(ValueError, match="fault_info"):
+        Supervisor(law=None, fault_info="psychic")
