@@ -233,9 +233,14 @@ class TubeMPC:
         cached = mode.condensed
         if cached is not None and np.all(np.abs(key - cached.key) <= np.asarray(self.s.relin_tol)):
             return cached
-        lin = self.lateral.discretise(z, Theta, u, mode.inputs)
-        mode.condensed = self._condense(lin.A, lin.B, u, mode, key)
+        mode.condensed = self._linearise(mode, key)
         return mode.condensed
+
+    def _linearise(self, mode: _Mode, key: np.ndarray) -> "_Condensed":
+        """Condensed matrices at (u, v, r) = key (A and B depend on nothing else)."""
+        u, v, r = (float(k) for k in key)
+        lin = self.lateral.discretise(np.array([0.0, v, r]), np.array([0.0, 0.0, self.s.T_m, 0.0]), u, mode.inputs)
+        return self._condense(lin.A, lin.B, u, mode, np.asarray(key, dtype=float))
 
     def _condense(self, A, B, u, mode: _Mode, key) -> "_Condensed":
         """Prediction matrices for w = [moves (n_moves x m), zb_0, sigma] and the QP's H and A.
@@ -311,6 +316,8 @@ class TubeMPC:
     # ------------------------------------------------------------------ FMU state
     def to_dict(self) -> dict:
         return {"last_Theta": self.last_Theta.tolist(), "fallbacks": self.fallbacks,
+                "linearised_at": {k: (None if v.condensed is None else v.condensed.key.tolist())
+                                  for k, v in self.modes.items()},
                 "plans": {k: (None if v.plan is None else v.plan.tolist()) for k, v in self.modes.items()},
                 "znext": {k: (None if v.z_nominal_next is None else v.z_nominal_next.tolist())
                           for k, v in self.modes.items()}}
@@ -321,3 +328,5 @@ class TubeMPC:
         for k, v in self.modes.items():
             v.plan = None if d["plans"][k] is None else np.array(d["plans"][k])
             v.z_nominal_next = None if d["znext"][k] is None else np.array(d["znext"][k])
+            key = d["linearised_at"][k]
+            v.condensed = None if key is None else self._linearise(v, np.array(key))
