@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import sys
 import time
@@ -56,18 +57,27 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--horizons", default="10,20,30", help="comma-separated prediction horizons N")
     parser.add_argument("--stop", type=float, default=5.0, help="closed-loop length in seconds (default 5)")
+    parser.add_argument("--solver", default=MPCSettings.solver, choices=["daqp", "qpoases", "osqp"],
+                        help="QP solver of the FTMPC (default %(default)s)")
+    parser.add_argument("--moves", type=int, default=MPCSettings.moves,
+                        help="free input moves over the horizon (default %(default)s; = N for no blocking)")
+    parser.add_argument("--relin-tol", type=float, default=None,
+                        help="scale of the re-linearisation tolerances (0: re-linearise every sample)")
     args = parser.parse_args(argv)
     try:
         horizons = [int(h) for h in args.horizons.split(",")]
     except ValueError:
         print(f"error: --horizons must be integers like 10,20,30, got {args.horizons!r}", file=sys.stderr)
         return 2
-    print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+    print(f"FTMPC solver {args.solver}, moves {args.moves}, relin-tol scale "
+          f"{1.0 if args.relin_tol is None else args.relin_tol:g}; machine: {platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}, "
           f"{args.stop:g} s closed loop at T = 0.01 s ({int(round(args.stop / 0.01))} iterations per run)")
     print(f"{'N':>3} | {'FTMPC median':>12} {'p99':>7} {'max':>7} | {'IPOPT median':>12} {'p99':>7} {'max':>7} |"
           f" {'speed-up':>8} | {'max |dpsi| deg':>14}")
     for N in horizons:
-        settings = MPCSettings(horizon=N, T_m=T_M)
+        tol = MPCSettings.relin_tol if args.relin_tol is None else tuple(args.relin_tol * t for t in MPCSettings.relin_tol)
+        settings = MPCSettings(horizon=N, T_m=T_M, solver=args.solver, moves=args.moves, relin_tol=tol)
         qp = closed_loop(TubeMPC(settings), args.stop)
         nlp = closed_loop(IpoptTubeMPC(settings), args.stop)
         q, n = stats_ms(qp["solve_time"]), stats_ms(nlp["solve_time"])
