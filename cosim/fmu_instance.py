@@ -110,7 +110,7 @@ class FmuInstance:
             elif kind == "Boolean":
                 self._call("setBoolean", self.slave.setBoolean, refs, [bool(x) for x in vals])
             elif kind == "String":
-                self._call("setString", self.slave.setString, refs, [str(x).encode() for x in vals])
+                self._call("setString", self.slave.setString, refs, [str(x) for x in vals])  # fmpy encodes
 
     def get(self, names: Iterable[str]) -> dict[str, Any]:
         names = list(names)
@@ -136,12 +136,22 @@ class FmuInstance:
     def initialize(self, start_time: float = 0.0, stop_time: Optional[float] = None,
                    parameters: Optional[dict[str, Any]] = None, inputs: Optional[dict[str, Any]] = None) -> None:
         """FMI 2.0 start-up order: setupExperiment, start values, enter init, inputs, exit init."""
-        self._call("setupExperiment", self.slave.setupExperiment, None, start_time, stop_time)
+        self.setup_experiment(start_time, stop_time)
         if parameters:
             self.set(parameters)
-        self._call("enterInitializationMode", self.slave.enterInitializationMode)
+        self.enter_initialization()
         if inputs:
             self.set(inputs)
+        self.exit_initialization()
+
+    # The three steps of :meth:`initialize`, for a master that initialises several FMUs in lockstep.
+    def setup_experiment(self, start_time: float = 0.0, stop_time: Optional[float] = None) -> None:
+        self._call("setupExperiment", self.slave.setupExperiment, None, start_time, stop_time)
+
+    def enter_initialization(self) -> None:
+        self._call("enterInitializationMode", self.slave.enterInitializationMode)
+
+    def exit_initialization(self) -> None:
         self._call("exitInitializationMode", self.slave.exitInitializationMode)
 
     def do_step(self, t: float, h: float) -> None:

@@ -1,0 +1,146 @@
+"""Per-controller figures of merit of a run (summary.json and the printed table).
+
+Definitions (SI and radians inside, degrees only in the reported names ending in ``_deg``):
+
+* heading error e_psi = ssa(plant.psi - guidance.psi_ref) (smallest signed angle);
+* "after the fault": samples with t >= the fault time, the first communication point at which
+  the scenario sets plant.rudder_stuck true (t = 0 when the scenario has no fault);
+* settling time: time after the fault until |e_psi| stays within 1 deg to the end of the run
+  (None if it is outside the band at the last sample);
+* steady value: mean over the last 10 % of the samples;
+* solve time, cost, status: over the samples after t = 0 (the t = 0 row holds no computation);
+* detection delay: first time at or after the fault at which controller.fault_detected is
+  true, minus the fault time. The master sees a controller's output of the step t -> t + h at
+  t + h, so an oracle controller shows a delay of one step h.
+
+A metric whose signals the run does not have is left out; None means "never" (no settling,
+no detection).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+__all__ = ["ssa", "fault_time", "controller_metrics", "summarize", "format_table", "SETTLE_BAND_DEG"]
+
+SETTLE_BAND_DEG = 1.0
+STEADY_FRACTION = 0.10
+
+
+def ssa(angle):
+    """Smallest signed angle, in [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def fault_time(case) -> Optional[float]:
+    """Communication time at which the case's scenario first sets plant.rudder_stuck true."""
+    from cosim.scenario import apply_step
+
+    if case.scenario is None:
+        return None
+    t = case.scenario.first_time("plant", "rudder_stuck", True)
+    return None if t is None else apply_step(t, case.step) * case.step
+
+
+def _f(x) -> Optional[float]:
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def controller_metrics(df, fault_t: Optional[float]) -> dict[str, Any]:
+    """The figures of merit of one run (a DataFrame as written by the master)."""
+    t = df["time"].to_numpy(dtype=float)
+    t_f = 0.0 if fault_t is None else float(fault_t)
+    after = t >= t_f - 1e-9
+    has = set(df.columns).__contains__
+    m: dict[str, Any] = {}
+
+    e = None
+    if has("plant.psi") and has("guidance.psi_ref"):
+        e = np.degrees(ssa(df["plant.psi"].to_numpy(float) - df["guidance.psi_ref"].to_numpy(float)))
+    if e is not None and after.any():
+        ea = np.abs(e[after])
+        i = int(np.argmax(ea))
+        m["max_abs_heading_error_after_fault_deg"] = _f(ea[i])
+        m["max_abs_heading_error_time_s"] = _f(t[after][i])
+        outside = np.flatnonzero(ea > SETTLE_BAND_DEG)
+        if outside.size == 0:
+            m["heading_settling_time_after_fault_s"] = 0.0
+        elif outside[-1] == ea.size - 1:
+            m["heading_settling_time_after_fault_s"] = None
+        else:
+            m["heading_settling_time_after_fault_s"] = _f(t[after][outside[-1] + 1] - t_f)
+        m["final_heading_error_deg"] = _f(e[-1])
+
+    if has("guidance.position_error"):
+        pe = df["guidance.position_error"].to_numpy(float)
+        m["max_position_error_m"] = _f(np.max(np.abs(pe)))
+        m["max_position_error_time_s"] = _f(t[int(np.argmax(np.abs(pe)))])
+        m["final_position_error_m"] = _f(pe[-1])
+
+    tail = max(1, int(math.ceil(STEADY_FRACTION * len(t))))
+    for thr in ("T1", "T2"):
+        col = f"controller.{thr}"
+        if has(col):
+            v = df[col].to_numpy(float)
+            m[f"{thr}_peak_abs_N"] = _f(np.max(np.abs(v)))
+            m[f"{thr}_steady_N"] = _f(np.mean(v[-tail:]))
+
+    body = slice(1, None)  # t = 0 holds no computation
+    if has("controller.solve_time") and len(t) > 1:
+        st = df["controller.solve_time"].to_numpy(float)[body] * 1e3
+        m["solve_time_mean_ms"] = _f(np.mean(st))
+        m["solve_time_median_ms"] = _f(np.median(st))
+        m["solve_time_p99_ms"] = _f(np.percentile(st, 99))
+    if has("controller.cost") and len(t) > 1:
+        m["cost_mean"] = _f(np.mean(df["controller.cost"].to_numpy(float)[body]))
+
+    if has("controller.fault_detected") and fault_t is not None:
+        det = df["controller.fault_detected"].to_numpy(bool) & after
+        m["detection_delay_s"] = _f(t[np.argmax(det)] - t_f) if det.any() else None
+    if has("controller.status") and len(t) > 1:
+        status = df["controller.status"].to_numpy(int)[body]
+        m["status_nonzero_samples"] = int(np.count_nonzero(status != 0))
+        m["solver_fallback_samples"] = int(np.count_nonzero(status == 1))
+    return m
+
+
+def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupling: str,
+              fault_info: Optional[str], labels: Mapping[str, str]) -> dict[str, Any]:
+    """summary.json: the case's settings and the metrics of every controller run."""
+    return {
+        "case": case.name,
+        "description": case.description,
+        "paper_section": case.paper_section,
+        "stop_time_s": case.stop_time,
+        "step_s": case.step,
+        "coupling": coupling,
+        "fault_info_override": fault_info,
+        "fault_time_s": fault_t,
+        "controllers": {name: {"label": labels.get(name, name), **controller_metrics(df, fault_t)}
+                        for name, df in results.items()},
+    }
+
+
+def format_table(summary: Mapping[str, Any]) -> str:
+    """The metrics as a text table, one column per controller."""
+    ctrl = summary["controllers"]
+    names = list(ctrl)
+    keys = list(dict.fromkeys(k for n in names for k in ctrl[n] if k != "label"))
+    head = f"{summary['case']}: fault at {summary['fault_time_s']} s"
+    width = max([len(k) for k in keys] + [10])
+
+    def cell(v):
+        if v is None:
+            return "never"
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v)
+
+    cols = [[ctrl[n]["label"]] + [cell(ctrl[n][k]) if k in ctrl[n] else "-" for k in keys] for n in names]
+    widths = [max(len(x) for x in col) for col in cols]
+    lines = [head, " " * width + "  " + "  ".join(c[0].rjust(w) for c, w in zip(cols, widths))]
+    for i, k in enumerate(keys, start=1):
+        lines.append(k.ljust(width) + "  " + "  ".join(c[i].rjust(w) for c, w in zip(cols, widths)))
+    return "\n".join(lines)

@@ -1,0 +1,281 @@
+"""Fault-injection schedules in the OSP libcosim scenario format (JSON).
+
+File format (the same file drives this master and libcosim)::
+
+    {"description": "rudder stuck at 15 deg at 1.5 s",
+     "defaults": {"model": "plant", "action": "override"},
+     "events": [{"time": 1.5, "variable": "rudder_stuck", "value": true},
+                {"time": 1.5, "variable": "rudder_stuck_angle", "value": 0.2617993877991494}],
+     "end": 10.0}
+
+``model`` is an instance name of the system, ``variable`` one of its inputs or parameters.
+``defaults`` may give ``model``, ``variable`` and ``action`` for every event that omits them.
+
+Semantics (as libcosim's scenario manager):
+
+* ``override``: the variable takes ``value`` from the event on (for a connected input it replaces
+  the value coming through the connection) until a ``reset``;
+* ``bias``: ``value`` is added to the variable's value (Real and Integer only);
+* ``reset``: removes the variable's override or bias (no ``value``).
+
+A variable has at most one modifier; a later override or bias replaces the earlier one.
+
+Timing: an event at time ``t`` is applied at the first communication point ``n`` with
+``n * h >= t - 1e-9`` (``h`` the communication step), i.e. the inputs set before the step
+``n*h -> (n+1)*h`` carry it; events due at the same point are applied in file order. An event
+due at ``n = 0`` is in force during initialisation; a fixed parameter can only be changed there.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+__all__ = ["ScenarioError", "Event", "Scenario", "load_scenario", "validate_scenario", "apply_step",
+           "coerce_value", "Modifiers", "article", "EVENT_TIME_TOLERANCE"]
+
+EVENT_TIME_TOLERANCE = 1e-9
+ACTIONS = ("override", "bias", "reset")
+_TOP_KEYS = ("description", "defaults", "events", "end")
+_DEFAULT_KEYS = ("model", "variable", "action")
+_EVENT_KEYS = ("time", "model", "variable", "action", "value")
+SETTABLE = ("input", "parameter")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed or does not fit the system it is run with."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """One scheduled action; ``index`` is its position in the file's ``events`` list."""
+
+    index: int
+    time: float
+    model: str
+    variable: str
+    action: str
+    value: Any = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed scenario file (checked for form; see :func:`validate_scenario` for the system)."""
+
+    path: Optional[Path]
+    description: str = ""
+    events: tuple[Event, ...] = ()
+    end: Optional[float] = None
+
+    @property
+    def name(self) -> str:
+        return self.path.name if self.path else "<scenario>"
+
+    def first_time(self, model: str, variable: str, value: Any = True) -> Optional[float]:
+        """Time of the first override setting ``model.variable`` to ``value`` (None if none)."""
+        times = [e.time for e in self.events if e.model == model and e.variable == variable
+                 and e.action == "override" and _same(e.value, value)]
+        return min(times) if times else None
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(b, bool):
+        return a is b or (isinstance(a, str) and a.lower() == str(b).lower())
+    return a == b
+
+
+def article(word: str) -> str:
+    """``"an output"``, ``"a parameter"``."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def load_scenario(path: Path | str) -> Scenario:
+    """Read and check the form of a scenario file; raise :class:`ScenarioError` saying what is wrong."""
+    path = Path(path)
+    where = path.name
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {path} does not exist") from None
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"{where}: not valid JSON: {exc}") from None
+    return parse_scenario(data, path)
+
+
+def parse_scenario(data: Any, path: Optional[Path] = None) -> Scenario:
+    """Build a :class:`Scenario` from the decoded JSON ``data``."""
+    where = path.name if path else "<scenario>"
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: the top level must be a JSON object with keys {', '.join(_TOP_KEYS)}")
+    unknown = sorted(set(data) - set(_TOP_KEYS))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(_TOP_KEYS)}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(f"{where}: 'description' must be a string")
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise ScenarioError(f"{where}: 'defaults' must be an object with keys {', '.join(_DEFAULT_KEYS)}")
+    unknown = sorted(set(defaults) - set(_DEFAULT_KEYS))
+    if unknown:
+        raise ScenarioError(f"{where}: defaults: unknown key(s) {unknown}; allowed: {', '.join(_DEFAULT_KEYS)}")
+    end = data.get("end")
+    if end is not None and (not _number(end) or not math.isfinite(end) or end < 0):
+        raise ScenarioError(f"{where}: 'end' = {end!r} must be a finite number of seconds >= 0")
+    raw_events = data.get("events")
+    if not isinstance(raw_events, list):
+        raise ScenarioError(f"{where}: 'events' must be a list of event objects")
+    events = []
+    for i, raw in enumerate(raw_events):
+        at = f"{where}: event {i}"
+        if not isinstance(raw, dict):
+            raise ScenarioError(f"{at}: must be an object with keys {', '.join(_EVENT_KEYS)}")
+        unknown = sorted(set(raw) - set(_EVENT_KEYS))
+        if unknown:
+            raise ScenarioError(f"{at}: unknown key(s) {unknown}; allowed: {', '.join(_EVENT_KEYS)}")
+        time = raw.get("time")
+        if not _number(time) or not math.isfinite(time) or time < 0:
+            raise ScenarioError(f"{at}: 'time' = {time!r} must be a finite number of seconds >= 0")
+        fields_ = {}
+        for key in _DEFAULT_KEYS:
+            value = raw.get(key, defaults.get(key))
+            if value is None:
+                raise ScenarioError(f"{at}: '{key}' is given neither in the event nor in 'defaults'")
+            if not isinstance(value, str):
+                raise ScenarioError(f"{at}: '{key}' = {value!r} must be a string")
+            fields_[key] = value
+        if fields_["action"] not in ACTIONS:
+            raise ScenarioError(f"{at}: action {fields_['action']!r} is not one of {', '.join(ACTIONS)}")
+        if fields_["action"] == "reset":
+            if "value" in raw:
+                raise ScenarioError(f"{at}: a 'reset' takes no 'value' (it removes the override or bias)")
+        elif "value" not in raw:
+            raise ScenarioError(f"{at}: action {fields_['action']!r} needs a 'value'")
+        if end is not None and time > end + EVENT_TIME_TOLERANCE:
+            raise ScenarioError(f"{at}: time {time} s is after the scenario's end {end} s")
+        events.append(Event(i, float(time), fields_["model"], fields_["variable"], fields_["action"],
+                            raw.get("value")))
+    return Scenario(path, description, tuple(events), None if end is None else float(end))
+
+
+def apply_step(time: float, h: float) -> int:
+    """The communication point at which an event at ``time`` is applied: the least n with n*h >= time - 1e-9."""
+    target = time - EVENT_TIME_TOLERANCE
+    n = max(0, math.ceil(target / h))
+    while n > 0 and (n - 1) * h >= target:
+        n -= 1
+    while n * h < target:
+        n += 1
+    return n
+
+
+# ------------------------------------------------------------------ values
+def coerce_value(var, value: Any, where: str) -> Any:
+    """``value`` as the Python type of fmpy ModelVariable ``var``; refuse a wrong type or a value outside min/max."""
+    kind = var.type
+    if kind == "Real":
+        if not _number(value) or not math.isfinite(value):
+            raise ScenarioError(f"{where}: {var.name} is Real; {value!r} is not a finite number")
+        value = float(value)
+    elif kind in ("Integer", "Enumeration"):
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ScenarioError(f"{where}: {var.name} is {kind}; {value!r} is not an integer")
+    elif kind == "Boolean":
+        if isinstance(value, str) and value.lower() in ("true", "false"):
+            value = value.lower() == "true"
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where}: {var.name} is Boolean; {value!r} is not true or false")
+    elif kind == "String":
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: {var.name} is String; {value!r} is not a string")
+    else:
+        raise ScenarioError(f"{where}: {var.name} has type {kind}, which cannot be set")
+    if kind in ("Real", "Integer", "Enumeration"):
+        lo = None if var.min is None else float(var.min)
+        hi = None if var.max is None else float(var.max)
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise ScenarioError(f"{where}: {var.name} = {value!r} is outside its declared range "
+                                f"[{'-inf' if lo is None else var.min}, {'inf' if hi is None else var.max}]"
+                                f"{' ' + var.unit if getattr(var, 'unit', None) else ''}")
+    return value
+
+
+def validate_scenario(scenario: Scenario, variables: Mapping[str, Mapping[str, Any]],
+                      stop_time: Optional[float] = None, step: Optional[float] = None,
+                      skip_models: tuple[str, ...] = ()) -> Scenario:
+    """Check every event against the system; return the scenario with values converted to the variables' types.
+
+    Parameters
+    ----------
+    variables : {instance name: {variable name: fmpy ModelVariable}}
+    stop_time, step : the run's; events after ``stop_time`` are refused, and a fixed parameter may
+        only be changed by an event applied at the first communication point.
+    skip_models : instances not checked (their FMUs are not at hand).
+    """
+    where = scenario.name
+    checked = []
+    for e in scenario.events:
+        at = f"{where}: event {e.index} ({e.action} {e.model}.{e.variable} at t = {e.time} s)"
+        if e.model in skip_models:
+            checked.append(e)
+            continue
+        if e.model not in variables:
+            raise ScenarioError(f"{at}: unknown model {e.model!r}; the system's models are: "
+                                f"{', '.join(variables)}")
+        model_vars = variables[e.model]
+        if e.variable not in model_vars:
+            settable = sorted(n for n, v in model_vars.items() if v.causality in SETTABLE)
+            raise ScenarioError(f"{at}: {e.model} has no variable {e.variable!r}; its inputs and parameters are: "
+                                f"{', '.join(settable)}")
+        var = model_vars[e.variable]
+        if var.causality not in SETTABLE:
+            raise ScenarioError(f"{at}: {e.model}.{e.variable} is {article(var.causality)}; a scenario may set only "
+                                f"inputs and parameters")
+        if stop_time is not None and e.time > stop_time + EVENT_TIME_TOLERANCE:
+            raise ScenarioError(f"{at}: the event is after the run's stop time {stop_time} s, so it would never apply")
+        if (var.causality == "parameter" and var.variability != "tunable" and step is not None
+                and apply_step(e.time, step) > 0):
+            raise ScenarioError(f"{at}: {e.model}.{e.variable} is a fixed parameter; it can be changed only "
+                                f"at t = 0 (before initialisation)")
+        value = e.value
+        if e.action == "bias" and var.type not in ("Real", "Integer"):
+            raise ScenarioError(f"{at}: 'bias' applies to Real and Integer variables; "
+                                f"{e.model}.{e.variable} is {var.type} (use override)")
+        if e.action == "override":
+            value = coerce_value(var, value, at)
+        elif e.action == "bias":
+            if var.type == "Integer" and (not isinstance(value, int) or isinstance(value, bool)):
+                raise ScenarioError(f"{at}: the bias of Integer {e.variable} must be an integer, not {value!r}")
+            if not _number(value) or not math.isfinite(value):
+                raise ScenarioError(f"{at}: the bias {value!r} is not a finite number")
+        checked.append(Event(e.index, e.time, e.model, e.variable, e.action, value))
+    return Scenario(scenario.path, scenario.description, tuple(checked), scenario.end)
+
+
+# ------------------------------------------------------------------ run time
+@dataclass
+class Modifiers:
+    """The overrides and biases in force, keyed by (model, variable)."""
+
+    active: dict[tuple[str, str], tuple[str, Any]] = field(default_factory=dict)
+
+    def apply(self, event: Event) -> None:
+        key = (event.model, event.variable)
+        if event.action == "reset":
+            self.active.pop(key, None)
+        else:
+            self.active[key] = (event.action, event.value)
+
+    def value(self, model: str, variable: str, base: Any) -> Any:
+        """``base`` (connection or set value) as modified by the override or bias in force."""
+        modifier = self.active.get((model, variable))
+        if modifier is None:
+            return base
+        action, value = modifier
+        return value if action == "override" else base + value

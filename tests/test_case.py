@@ -1,0 +1,167 @@
+"""Case files: the paper's three cases load and fit the plant FMU; malformed cases are refused (exit 2)."""
+import math
+
+import pytest
+
+from cosim.case import CaseError, describe, load_case, validate_system
+from cosim.master import main
+from cosim.scenario import ScenarioError
+from tests.fmus import build_test_fmus
+
+PAPER = {  # section, stop time, Tm, N, psi0, stuck angle [deg], fault time, controllers
+    "case1": ("4.1", 10.0, 50.0, 10, 0.0, 15.0, 1.5, ["mpc", "ftmpc"]),
+    "case2": ("4.2", 40.0, 70.0, 20, 0.0, -10.0, 9.5, ["mpc", "ftmpc"]),
+    "case3": ("4.3", 60.0, 90.0, 30, -math.pi / 2, 10.0, 20.0, ["mpc", "ftmpc", "bftc"]),
+}
+
+
+@pytest.fixture(scope="session")
+def test_fmus(tmp_path_factory):
+    return build_test_fmus(tmp_path_factory.mktemp("test_fmus"))
+
+
+@pytest.mark.parametrize("name", sorted(PAPER))
+def test_paper_cases_carry_the_papers_settings(name):
+    section, stop, Tm, N, psi0, alpha_deg, t_fault, controllers = PAPER[name]
+    case = load_case(name)
+    assert (case.paper_section, case.stop_time, case.step) == (section, stop, 0.01)
+    assert list(case.controllers) == controllers
+    shared = case.fmus["controller"]["parameters"]
+    assert (shared["Tm"], shared["horizon"], shared["sample_time"]) == (Tm, N, 0.01)
+    assert case.fmus["plant"]["parameters"]["psi0"] == psi0
+    assert case.controllers["mpc"].parameters == {"fault_tolerant": False}
+    assert case.controllers["ftmpc"].fmu == "FTMPC" and case.controllers["ftmpc"].parameters["fault_tolerant"]
+    plant = case.fmus["plant"]["parameters"]
+    for ch in "XYN":  # the controllers' disturbance bounds are the case's amplitudes
+        assert shared[f"d_bar_{ch}"] == plant[f"dist_{ch}_amp"]
+    events = {(e.model, e.variable): e for e in case.scenario.events}
+    assert {e.time for e in case.scenario.events} == {t_fault}
+    assert events["plant", "rudder_stuck"].value is True
+    assert events["plant", "rudder_stuck_angle"].value == pytest.approx(math.radians(alpha_deg), abs=1e-15)
+    assert events["controller", "fault_rudder_angle"].value == events["plant", "rudder_stuck_angle"].value
+    assert events["controller", "fault_rudder_stuck"].value is True
+    assert case.scenario.end == stop
+
+
+def test_disturbances_are_eqs_38_and_40():
+    p1 = load_case("case1").fmus["plant"]["parameters"]
+    assert (p1["dist_X_amp"], p1["dist_X_omega"]) == (0.5, pytest.approx(0.25 * math.pi, abs=1e-15))
+    assert (p1["dist_Y_amp"], p1["dist_Y_omega"], p1["dist_Y_phase"]) == (
+        0.3, pytest.approx(0.2 * math.pi, abs=1e-15), pytest.approx(math.pi / 2, abs=1e-15))
+    assert (p1["dist_N_amp"], p1["dist_N_omega"]) == (0.5, pytest.approx(0.5 * math.pi, abs=1e-15))
+    for name in ("case2", "case3"):
+        p = load_case(name).fmus["plant"]["parameters"]
+        assert [p[f"dist_{c}_amp"] for c in "XYN"] == [0.3, 0.3, 0.2]
+        assert all(p[f"dist_{c}_omega"] == pytest.approx(0.3 * math.pi, abs=1e-15) for c in "XYN")
+        assert p["dist_Y_phase"] == pytest.approx(math.pi / 2, abs=1e-15) and "dist_X_phase" not in p
+
+
+@pytest.mark.parametrize("name", sorted(PAPER))
+def test_paper_cases_fit_the_real_plant_fmu(name, plant_fmu):
+    case = load_case(name)
+    plant_vars = describe(plant_fmu)
+    for controller in case.controllers:
+        system = validate_system(case.system(controller), {"plant": plant_vars}, partial=True)
+        assert system.fmu("plant").parameters == case.fmus["plant"]["parameters"]
+        assert len(system.scenario.events) == 4
+
+
+@pytest.mark.parametrize("name", sorted(PAPER))
+def test_paper_cases_fit_all_their_fmus(name):
+    from cosim.build import ensure_built
+    case = load_case(name)
+    try:
+        ensure_built(case.fmu_names())
+    except Exception as exc:  # noqa: BLE001 - the controller FMUs are written elsewhere
+        pytest.skip(f"the controller/guidance FMUs cannot be built yet ({type(exc).__name__}: {exc})")
+    for controller in case.controllers:
+        system = case.system(controller, {"fault_info": "oracle"})
+        validate_system(system, {f.name: describe(f.fmu) for f in system.fmus})
+
+
+# ---------------------------------------------------------------- malformed cases
+GOOD = """
+description = "tiny"
+stop_time = 0.1
+step = 0.01
+connections = ["source.count -> controller.u"]
+[fmus.source]
+fmu = "{source}"
+[fmus.controller]
+parameters = {{ k = 2.0 }}
+[controllers.g]
+fmu = "{gain}"
+"""
+
+
+def write(tmp_path, test_fmus, text):
+    path = tmp_path / "c.toml"
+    path.write_text(text.format(source=test_fmus["Source"], gain=test_fmus["Gain"]))
+    return path
+
+
+def test_the_good_case_loads(tmp_path, test_fmus):
+    case = load_case(write(tmp_path, test_fmus, GOOD))
+    assert list(case.fmus) == ["source", "controller"] and case.coupling == "jacobi"
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (lambda t: 'colour = "red"\n' + t, "c.toml: unknown key(s) ['colour']; allowed:"),
+    (lambda t: t.replace('description = "tiny"\n', ""), "missing required key(s) ['description']"),
+    (lambda t: t.replace("stop_time = 0.1", "stop_time = 0.105"), "stop_time 0.105 s is not a whole number of steps"),
+    (lambda t: t.replace("step = 0.01", "step = -1"), "'step' = -1 must be a number > 0"),
+    (lambda t: t.replace('"source.count -> controller.u"', '"source.count => controller.u"'),
+     "connections[0]: 'source.count => controller.u' is not of the form \"from.output -> to.input\""),
+    (lambda t: t.replace('"source.count -> controller.u"', '"sauce.count -> controller.u"'),
+     "unknown instance 'sauce'; instances: source, controller"),
+    (lambda t: t.replace('fmu = "{gain}"', 'fmu = "FTMCP"'),
+     "[controllers.g]: unknown FMU 'FTMCP'; use one of AUVPlant, FTMPC, BFTC, Guidance or a path"),
+    (lambda t: t.replace('fmu = "{source}"', 'fmu = "missing.fmu"'), "missing.fmu does not exist"),
+    (lambda t: t.replace("[fmus.controller]", "[fmus.controller]\ngain = 1"), "[fmus.controller]: unknown key(s) ['gain']"),
+    (lambda t: t.replace("[controllers.g]", "[controllers.g]\nkind = 'x'"), "[controllers.g]: unknown key(s) ['kind']"),
+    (lambda t: 'coupling = "euler"\n' + t, "coupling 'euler' is not one of jacobi, gauss-seidel"),
+    (lambda t: t + "[figures]\nfig = '1'\n", "[figures]: unknown key(s) ['fig']"),
+    (lambda t: t.replace("[fmus.controller]", '[fmus.ctrl]\nfmu = "{gain}"'), "[fmus] has no instance 'controller'"),
+])
+def test_malformed_case_is_refused_on_load(tmp_path, test_fmus, edit, fragment, capsys):
+    path = write(tmp_path, test_fmus, edit(GOOD))
+    with pytest.raises(CaseError) as err:
+        load_case(path)
+    assert fragment in str(err.value)
+    assert main([str(path), "--out", str(tmp_path / "o")]) == 2
+    assert fragment in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (lambda t: t.replace("k = 2.0", "gain = 2.0"),
+     "controller (Gain.fmu) parameter gain: no such variable; its parameters are: fail_at, k, offset, tag"),
+    (lambda t: t.replace("k = 2.0", 'k = "two"'), "k is Real; 'two' is not a finite number"),
+    (lambda t: t.replace("k = 2.0", "u = 2.0"), "parameter u: is an input, not a parameter"),
+    (lambda t: t.replace('"source.count -> controller.u"', '"source.count -> controller.y"'),
+     "controller.y is an output, not an input"),
+    (lambda t: t.replace('"source.count -> controller.u"', '"source.cnt -> controller.u"'),
+     "source has no variable 'cnt'; its outputs are: count, n, odd"),
+    (lambda t: t.replace('"source.count -> controller.u"', '"source.n -> controller.u"'),
+     "types differ (Integer -> Real)"),
+    (lambda t: t.replace('"source.count -> controller.u"', '"source.count -> controller.u", "source.count -> controller.u"'),
+     "controller.u is already connected by 'source.count -> controller.u'"),
+])
+def test_case_that_does_not_fit_its_fmus_is_refused_before_running(tmp_path, test_fmus, edit, fragment, capsys):
+    path = write(tmp_path, test_fmus, edit(GOOD))
+    case = load_case(path)
+    system = case.system("g")
+    with pytest.raises(CaseError) as err:
+        validate_system(system, {f.name: describe(f.fmu) for f in system.fmus})
+    assert fragment in str(err.value)
+    assert main([str(path), "--out", str(tmp_path / "o")]) == 2
+    assert fragment in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_scenario_naming_an_unknown_instance_is_refused_on_load(tmp_path, test_fmus):
+    (tmp_path / "s.json").write_text('{"events": [{"time": 0.05, "model": "plant", "variable": "u", '
+                                     '"action": "override", "value": 1}]}')
+    path = write(tmp_path, test_fmus, GOOD.replace('description = "tiny"', 'description = "tiny"\nscenario = "s.json"'))
+    with pytest.raises(ScenarioError, match="s.json: event 0: unknown model 'plant'; the case's instances are: "
+                                            "source, controller"):
+        load_case(path)

@@ -1,0 +1,65 @@
+"""Metrics and figures on synthetic runs whose figures of merit are known by construction."""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim import metrics, plots
+
+H = 0.01
+
+
+def synthetic(n=1001, fault=2.0, settle=5.0):
+    """A run: heading error 5 deg between the fault and `settle`, 0.5 deg after; psi wraps past pi."""
+    t = np.arange(n) * H
+    e = np.where((t >= fault) & (t < settle), math.radians(5.0), math.radians(0.5))
+    e[t < fault] = 0.0
+    psi_ref = np.full(n, math.pi - 0.001)
+    T1 = np.where(t >= 8.5, 20.0, 50.0 * np.sin(t))
+    return pd.DataFrame({
+        "time": t,
+        "plant.x": t, "plant.y": 0.1 * t, "plant.psi": psi_ref + e, "plant.delta_R": np.full(n, 0.26),
+        "guidance.psi_ref": psi_ref, "guidance.x_ref": t, "guidance.y_ref": np.zeros(n),
+        "guidance.position_error": np.abs(np.sin(t)),
+        "controller.T1": T1, "controller.T2": -T1,
+        "controller.solve_time": np.r_[0.0, np.full(n - 1, 0.002)], "controller.cost": np.r_[0.0, np.full(n - 1, 3.0)],
+        "controller.status": np.r_[0, np.where(np.arange(n - 1) % 100 == 0, 1, 0)],
+        "controller.fault_detected": t >= fault + 0.05,
+    })
+
+
+def test_metrics_of_a_known_run():
+    m = metrics.controller_metrics(synthetic(), 2.0)
+    assert m["max_abs_heading_error_after_fault_deg"] == pytest.approx(5.0, abs=1e-9)  # through the +-pi wrap
+    assert m["heading_settling_time_after_fault_s"] == pytest.approx(3.0)
+    assert m["final_heading_error_deg"] == pytest.approx(0.5, abs=1e-9)
+    assert m["max_position_error_m"] == pytest.approx(1.0, abs=1e-4)
+    assert m["T1_peak_abs_N"] == pytest.approx(50.0, abs=1e-4) and m["T1_steady_N"] == 20.0
+    assert m["T2_steady_N"] == -20.0
+    assert m["solve_time_mean_ms"] == pytest.approx(2.0) and m["solve_time_p99_ms"] == pytest.approx(2.0)
+    assert m["cost_mean"] == pytest.approx(3.0)
+    assert m["detection_delay_s"] == pytest.approx(0.05)
+    assert m["status_nonzero_samples"] == 10 and m["solver_fallback_samples"] == 10
+
+
+def test_settling_is_none_when_the_error_never_returns_to_the_band():
+    m = metrics.controller_metrics(synthetic(settle=99.0), 2.0)
+    assert m["heading_settling_time_after_fault_s"] is None
+
+
+def test_metrics_of_missing_signals_are_left_out():
+    assert metrics.controller_metrics(pd.DataFrame({"time": [0.0, 0.01], "a.b": [1, 2]}), None) == {}
+
+
+def test_figures_are_written(tmp_path):
+    results = {"mpc": synthetic(), "ftmpc": synthetic(settle=3.0)}
+    paths = plots.make_figures(results, tmp_path, fault_time=2.0, labels={"mpc": "MPC", "ftmpc": "FTMPC"},
+                               figures={"trajectory": "4a"}, title="case")
+    assert sorted(p.name for p in paths) == ["efforts.png", "errors.png", "heading.png", "solve_time.png",
+                                             "trajectory.png"]
+    assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_block_means_of_100_samples():
+    np.testing.assert_allclose(plots.block_means(np.r_[np.ones(100), 3 * np.ones(50)]), [1.0, 3.0])
