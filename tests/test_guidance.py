@@ -156,21 +156,6 @@ def guidance_fmu():
     return ensure_built(["Guidance"])["Guidance"]
 
 
-def initialize(inst, parameters=None, inputs=None):
-    """FMI start-up order as FmuInstance.initialize; String parameters go straight to fmpy
-    (FmuInstance.set encodes strings to bytes, which fmpy's setString then tries to encode again)."""
-    inst.slave.setupExperiment(None, 0.0, None)
-    for name, value in (parameters or {}).items():
-        if isinstance(value, str):
-            inst.slave.setString([inst.variable(name).valueReference], [value])
-        else:
-            inst.set({name: value})
-    inst.slave.enterInitializationMode()
-    if inputs:
-        inst.set(inputs)
-    inst.slave.exitInitializationMode()
-
-
 def test_guidance_fmu_validates_clean(guidance_fmu):
     assert validate_fmu(str(guidance_fmu)) == []
     with FmuInstance(guidance_fmu, "g") as g:
@@ -180,7 +165,7 @@ def test_guidance_fmu_validates_clean(guidance_fmu):
 
 def test_guidance_fmu_outputs_are_valid_after_initialisation_and_follow_the_step_inputs(guidance_fmu):
     with FmuInstance(guidance_fmu, "g") as g:
-        initialize(g, {"mode": "heading_switch"}, {"x": 60.0, "y": -20.0})
+        g.initialize(parameters={"mode": "heading_switch"}, inputs={"x": 60.0, "y": -20.0})
         assert g.get(OUTPUTS) == pytest.approx({"psi_ref": -math.pi / 2, "x_ref": 55.0, "y_ref": -20.0,
                                                 "position_error": 5.0})
         g.set({"x": 55.0, "y": 1.0})
@@ -193,7 +178,7 @@ def test_guidance_fmu_outputs_are_valid_after_initialisation_and_follow_the_step
 
 def test_guidance_fmu_state_keeps_the_waypoint_index(guidance_fmu):
     with FmuInstance(guidance_fmu, "g") as g:
-        initialize(g, {"mode": "los", "waypoints": Z_PATH}, {"x": 0.0, "y": -10.0})
+        g.initialize(parameters={"mode": "los", "waypoints": Z_PATH}, inputs={"x": 0.0, "y": -10.0})
         saved = g.get_state()
         g.set({"x": 0.0, "y": -47.0})          # within the acceptance radius of (0, -50): next leg
         g.do_step(0.0, 0.01)
@@ -212,7 +197,7 @@ def test_guidance_fmu_state_keeps_the_waypoint_index(guidance_fmu):
                                               ({"mode": "los", "lookahead": -1.0}, "lookahead")])
 def test_guidance_fmu_bad_parameter_fails_the_first_step_naming_it(guidance_fmu, parameters, name):
     with FmuInstance(guidance_fmu, "g") as g:
-        initialize(g, parameters)
+        g.initialize(parameters=parameters)
         with pytest.raises(FmuError, match=name):
             g.do_step(0.0, 0.01)
         assert any(name in m.message and m.status == "ERROR" for m in g.messages)
