@@ -56,8 +56,12 @@ def is_stale(spec: FmuSpec) -> bool:
 
 def build_one(spec: FmuSpec) -> Path:
     """Build one FMU (atomically) and return its path."""
+    import pythonfmu.builder
     from pythonfmu import FmuBuilder
 
+    if not (Path(pythonfmu.builder.__file__).parent / "resources" / "binaries").is_dir():
+        raise RuntimeError(f"pythonfmu was imported from {Path(pythonfmu.__file__).parent} (an FMU's bundled "
+                           f"copy, without binaries): build in a fresh process (python -m cosim.build)")
     BUILD_DIR.mkdir(exist_ok=True)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))

@@ -107,6 +107,12 @@ def test_failed_fmu_call_names_instance_time_and_the_fmus_message(test_fmus):
     assert "FMU said: deliberate failure at t = 0.05" in message
 
 
+def test_loading_an_fmu_leaves_the_installed_pythonfmu_in_place(test_fmus):
+    import pythonfmu.builder
+    run_system(chain(test_fmus))
+    assert (Path(pythonfmu.builder.__file__).parent / "resources" / "binaries").is_dir()  # builds still work
+
+
 def test_fmu_log_messages_reach_the_caller(test_fmus):
     seen = []
     with pytest.raises(RunError):

@@ -1,9 +1,13 @@
 """Tiny pythonfmu FMUs for the master's own tests (no controller FMU needed).
 
-``build_test_fmus(dest)`` builds ``Source.fmu`` and ``Gain.fmu`` once per test process.
+``build_test_fmus(dest)`` builds ``Source.fmu`` and ``Gain.fmu`` once per test process, each in a
+fresh Python process: once an FMU has been loaded in-process, ``pythonfmu`` may be the FMU's own
+bundled copy (from a since-deleted folder), and its builder would then write FMUs without binaries.
 """
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -14,9 +18,9 @@ _BUILT: dict[str, Path] = {}
 def build_test_fmus(dest: Path) -> dict[str, Path]:
     """{name: path} of the test FMUs, built into ``dest`` on the first call of the process."""
     if not _BUILT:
-        from pythonfmu import FmuBuilder
-
         dest.mkdir(parents=True, exist_ok=True)
         for name, script in SCRIPTS.items():
-            _BUILT[name] = Path(FmuBuilder.build_FMU(script, dest=dest))
+            subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest)],
+                           check=True, capture_output=True, cwd=dest, timeout=120)
+            _BUILT[name] = dest / f"{name}.fmu"
     return dict(_BUILT)
