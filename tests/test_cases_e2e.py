@@ -1,0 +1,71 @@
+"""The three paper cases end to end through the built FMUs and the master (``python -m cosim.master``).
+
+Behaviour asserted on the measured trajectories, and the runs compared with the committed golden
+tables (``python -m cosim.golden --update`` regenerates those on purpose).
+"""
+import math
+
+import numpy as np
+import pytest
+
+from cosim import golden
+from cosim.runs import run_case
+
+pytestmark = pytest.mark.slow
+# one xdist group per case, so that with ``--dist loadgroup`` each case runs once, on one worker
+CASE_PARAMS = {c: pytest.param(c, marks=pytest.mark.xdist_group(c)) for c in golden.CASES}
+all_cases = pytest.mark.parametrize("results", list(CASE_PARAMS.values()), indirect=True)
+
+
+@pytest.fixture(scope="module")
+def results(request, tmp_path_factory):
+    return run_case(request.param, tmp_path_factory.mktemp(request.param) / "out",
+                    plots=request.param == "case1")
+
+
+def heading_error_deg(df):
+    e = df["plant.psi"] - df["guidance.psi_ref"]
+    return np.degrees((e + math.pi) % (2 * math.pi) - math.pi)
+
+
+@all_cases
+def test_outputs_written(results):
+    files = {p.name for p in results.folder.iterdir()}
+    assert "summary.json" in files and {f"{c}.csv" for c in results.summary["controllers"]} <= files
+    if results.case == "case1":
+        assert {"trajectory.png", "heading.png", "errors.png", "efforts.png", "solve_time.png"} <= files
+    for df in results.traces.values():
+        assert {"time", "plant.psi", "controller.T1", "guidance.psi_ref"} <= set(df.columns)
+        assert np.isfinite(df.select_dtypes("number").to_numpy()).all()
+
+
+@all_cases
+def test_ftmpc_settles_to_the_reference_after_the_fault(results):
+    ft = results.summary["controllers"]["ftmpc"]
+    assert ft["heading_settling_time_after_fault_s"] is not None
+    e = heading_error_deg(results.traces["ftmpc"])
+    assert np.max(np.abs(e[-100:])) < 1.0                      # the last second within 1 deg
+    assert ft["detection_delay_s"] is not None and 0 <= ft["detection_delay_s"] <= 0.05
+    assert ft["solver_fallback_samples"] == 0
+
+
+@all_cases
+def test_conventional_mpc_ends_with_a_larger_heading_error(results):
+    e_ft = np.abs(heading_error_deg(results.traces["ftmpc"])[-200:]).mean()
+    e_mpc = np.abs(heading_error_deg(results.traces["mpc"])[-200:]).mean()
+    assert e_mpc > 5 * e_ft
+
+
+@pytest.mark.parametrize("results", [CASE_PARAMS["case3"]], indirect=True)
+def test_case3_position_error_ranking(results):
+    """The paper: max position error FTMPC 9.8 m < BFTC 16.7 m. With our model the maximum is set
+    by the Z path's sharp corners (reached at the thrusters' limit by every controller), not by the
+    fault, so FTMPC and BFTC agree within half a metre (docs/reproduction.md explains)."""
+    c = results.summary["controllers"]
+    assert abs(c["ftmpc"]["max_position_error_m"] - c["bftc"]["max_position_error_m"]) < 0.5
+    assert c["ftmpc"]["final_position_error_m"] < 0.5 and c["bftc"]["final_position_error_m"] < 0.5
+
+
+@all_cases
+def test_runs_match_the_golden_tables(results):
+    assert golden.compare(results.case, results.traces) == []
