@@ -1,7 +1,8 @@
 """Print the model parameters and the FTMPC tube of each case as Markdown: ``python -m cosim.describe``.
 
-The tables in docs/model.md and docs/ftmpc.md are this command's output, so they cannot drift
-from the code.
+The tables in docs/model.md and docs/ftmpc.md, and docs/bftc.md and docs/guidance.md (the
+modules' docstrings, ``describe bftc`` / ``describe guidance``), are this command's output, so
+they cannot drift from the code.
 """
 from __future__ import annotations
 
@@ -46,8 +47,12 @@ def tube_table() -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.describe", description=__doc__.splitlines()[0])
-    parser.add_argument("what", nargs="?", choices=["parameters", "tube", "all"], default="all")
+    parser.add_argument("what", nargs="?", choices=["parameters", "tube", "bftc", "guidance", "all"], default="all")
     args = parser.parse_args(argv)
+    if args.what in ("bftc", "guidance"):
+        import importlib
+        print(importlib.import_module(f"fmu_controller.{args.what}").__doc__)
+        return 0
     if args.what in ("parameters", "all"):
         print(parameter_table())
     if args.what in ("tube", "all"):
