@@ -21,7 +21,8 @@ from .parameters import AUVParameters, TABLE1
 
 __all__ = [
     "J", "M", "M_inv", "C", "D", "B_tau", "B_tau_f", "B_tau_c", "tau_c", "tau_from_Theta",
-    "nu_dot", "eta_dot", "state_derivative", "saturate", "apply_rudder_stuck", "ssa",
+    "nu_dot", "eta_dot", "state_derivative", "saturate", "apply_rudder_stuck",
+    "apply_thruster_effectiveness", "effectiveness_vector", "ssa",
 ]
 
 
@@ -182,6 +183,24 @@ def apply_rudder_stuck(Theta, stuck: bool, alpha: float) -> np.ndarray:
     if stuck:
         Theta[3] = alpha
     return Theta
+
+
+def effectiveness_vector(T1_effectiveness: float = 1.0, T2_effectiveness: float = 1.0) -> np.ndarray:
+    """Per-actuator effectiveness of Theta = [T1, T2, T3, delta_R]: [e1, e2, 1, 1].
+
+    Loss of effectiveness of an auxiliary thruster: the thrust it gives is e_i times the
+    (saturated) command, e_i in [0, 1], 0 a dead thruster. ``tau = B_tau(u) diag(e) Theta``, i.e.
+    the columns of B_tau scaled by e (what the controllers use for a known thruster fault).
+    """
+    for name, e in (("T1_effectiveness", T1_effectiveness), ("T2_effectiveness", T2_effectiveness)):
+        if not (0.0 <= e <= 1.0):
+            raise ValueError(f"{name} = {e!r} lies outside [0, 1]")
+    return np.array([T1_effectiveness, T2_effectiveness, 1.0, 1.0], dtype=float)
+
+
+def apply_thruster_effectiveness(Theta, T1_effectiveness: float = 1.0, T2_effectiveness: float = 1.0) -> np.ndarray:
+    """Thruster loss-of-effectiveness fault: the applied T_i is e_i times the (saturated) command."""
+    return np.asarray(Theta, dtype=float) * effectiveness_vector(T1_effectiveness, T2_effectiveness)
 
 
 def ssa(angle):

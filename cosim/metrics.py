@@ -4,7 +4,8 @@ Definitions (SI and radians inside, degrees only in the reported names ending in
 
 * heading error e_psi = ssa(plant.psi - guidance.psi_ref) (smallest signed angle);
 * "after the fault": samples with t >= the fault time, the first communication point at which
-  the scenario sets plant.rudder_stuck true (t = 0 when the scenario has no fault);
+  the scenario injects a fault into the plant (rudder_stuck or rudder_stuck_at_current set true,
+  or T1_effectiveness / T2_effectiveness set below 1; t = 0 when the scenario has no fault);
 * settling time: time after the fault until |e_psi| stays within 1 deg to the end of the run
   (None if it is outside the band at the last sample);
 * steady value: mean over the last 10 % of the samples;
@@ -12,6 +13,9 @@ Definitions (SI and radians inside, degrees only in the reported names ending in
 * detection delay: first time at or after the fault at which controller.fault_detected is
   true, minus the fault time. The master sees a controller's output of the step t -> t + h at
   t + h, so an oracle controller shows a delay of one step h.
+* controllability: ``not_controllable_samples`` counts the samples with controller.status = 2
+  (no yaw authority left, or the demand beyond the actuators for long); ``controllable`` is
+  true when there is none.
 
 A metric whose signals the run does not have is left out; None means "never" (no settling,
 no detection).
@@ -35,13 +39,18 @@ def ssa(angle):
 
 
 def fault_time(case) -> Optional[float]:
-    """Communication time at which the case's scenario first sets plant.rudder_stuck true."""
+    """Communication time at which the case's scenario first injects a plant fault (see the module doc)."""
     from cosim.scenario import apply_step
 
     if case.scenario is None:
         return None
-    t = case.scenario.first_time("plant", "rudder_stuck", True)
-    return None if t is None else apply_step(t, case.step) * case.step
+    times = [case.scenario.first_time("plant", v, True) for v in ("rudder_stuck", "rudder_stuck_at_current")]
+    times += [e.time for e in case.scenario.events
+              if e.model == "plant" and e.variable in ("T1_effectiveness", "T2_effectiveness")
+              and e.action == "override" and isinstance(e.value, (int, float)) and not isinstance(e.value, bool)
+              and e.value < 1.0]
+    times = [t for t in times if t is not None]
+    return None if not times else apply_step(min(times), case.step) * case.step
 
 
 def _f(x) -> Optional[float]:
@@ -103,6 +112,8 @@ def controller_metrics(df, fault_t: Optional[float]) -> dict[str, Any]:
         status = df["controller.status"].to_numpy(int)[body]
         m["status_nonzero_samples"] = int(np.count_nonzero(status != 0))
         m["solver_fallback_samples"] = int(np.count_nonzero(status == 1))
+        m["not_controllable_samples"] = int(np.count_nonzero(status == 2))
+        m["controllable"] = m["not_controllable_samples"] == 0
     return m
 
 

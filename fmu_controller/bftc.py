@@ -66,7 +66,8 @@ uniformly ultimately bounded, and e enters (a neighbourhood of) the region |e| <
 Sway -- optional damping demand Y_d = -k_v v (k_v = 0: the actuators make a pure yaw moment and
 cancel the rudder's side force).
 
-Allocation of [Y_d, N_d] (B_tau columns from ``model.B_tau(u)``)::
+Allocation of [Y_d, N_d] (B_tau columns from ``model.B_tau(u)``, the thrusters' columns scaled by
+their known effectiveness e_i, ``model.effectiveness_vector``; fault_info = "oracle" only)::
 
     rudder believed healthy:  Theta_a = [T1, T2, delta_R],  target [Y_d, N_d]
     rudder believed stuck:    Theta_a = [T1, T2],           target [Y_d, N_d] - [tau_c]_{Y,N}
@@ -243,9 +244,12 @@ def allocate(u: float, Y_d: float, N_d: float, fault: FaultInfo, Tm: float,
     """Allocate the demand [Y_d, N_d] to the actuators; return (Theta, Y, N) with Theta clipped.
 
     Theta = [T1, T2, T3 = Tm, delta_R]; (Y, N) is the side force and yaw moment this Theta gives
-    according to the model (with the rudder at alpha when it is believed stuck).
+    according to the model (with the rudder at alpha when it is believed stuck, and the thrusters'
+    columns of B_tau scaled by their known effectiveness: a dead thruster's column is zero, so the
+    regularisation commands it 0).
     """
     B = np.asarray(model.B_tau(u, p))[1:3]          # rows Y, N; columns T1, T2, T3, delta_R
+    B = B * model.effectiveness_vector(*fault.effectiveness)   # a known weak or dead thruster (columns scaled)
     target = np.array([Y_d, N_d], dtype=float)
     scale = np.array([p.T12_max, p.T12_max, p.delta_R_max])
     lo = np.array([p.T12_min, p.T12_min, p.delta_R_min])
@@ -301,6 +305,7 @@ class BacksteppingFTC:
     def predict(self, state: np.ndarray, fault: FaultInfo) -> np.ndarray:
         """State one sample ahead under the command on its way (believed actuators + theta_hat)."""
         Theta = model.saturate(self.Theta_prev, self.p)
+        Theta = model.apply_thruster_effectiveness(Theta, *fault.effectiveness)
         Theta = model.apply_rudder_stuck(Theta, fault.rudder_stuck, fault.alpha)
         bias = np.array([0.0, 0.0, self.theta_hat])
         zero = np.zeros(3)

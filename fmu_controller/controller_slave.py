@@ -1,13 +1,23 @@
 """The one port contract of every heading-controller FMU (FTMPC.fmu, BFTC.fmu).
 
 inputs      x, y [m], psi [rad], u, v [m/s], r [rad/s], delta_R_meas [rad], psi_ref [rad];
-            fault_rudder_stuck (Boolean), fault_rudder_angle [rad] (read only when fault_info = "oracle")
+            oracle fault inputs, read only when fault_info = "oracle":
+            fault_rudder_stuck (Boolean), fault_rudder_angle [rad];
+            fault_rudder_stuck_at_current (Boolean): the rudder froze at its measured angle
+            delta_R_meas of the sample at which this becomes true;
+            fault_T1_effectiveness, fault_T2_effectiveness [1] in [0, 1], default 1
+            (applied T_i = effectiveness * command; 0 = dead thruster)
 outputs     T1, T2, T3 [N], delta_R_cmd [rad]; solve_time [s], cost [1], status (Integer, 0 = solved),
             fault_detected (Boolean), fault_angle_est [rad]
 parameters  Tm [N], horizon, sample_time [s], fault_tolerant, fault_info ("detect" | "oracle"),
             weights, disturbance bound d_bar_*, detection threshold and persistence
 
 Swapping FTMPC.fmu for BFTC.fmu in a system needs no other change.
+
+fault_info = "detect": a stuck rudder (at a given angle or at its current one) is found by the
+rudder-angle residual detector; a thruster's loss of effectiveness is NOT detected (the
+controllers then assume effectiveness 1 and only their feedback acts on the resulting error;
+see docs/sweeps.md for what that gives).
 
 Loop timing: in co-simulation the command computed in doStep(t_k -> t_k + h) from the inputs
 at t_k reaches the plant at t_k + h (Jacobi coupling, and Gauss-Seidel with the plant stepped
@@ -45,6 +55,12 @@ class ControllerSlave(SafeSlave):
         self.declare("fault_rudder_stuck", "input", False, "oracle: rudder is stuck (fault_info = oracle)")
         self.declare("fault_rudder_angle", "input", 0.0, "oracle: stuck rudder angle alpha (fault_info = oracle)",
                      "rad", min=-math.pi / 6, max=math.pi / 6)
+        self.declare("fault_rudder_stuck_at_current", "input", False,
+                     "oracle: the rudder froze at its measured angle when this became true (fault_info = oracle)")
+        for k in (1, 2):
+            self.declare(f"fault_T{k}_effectiveness", "input", 1.0,
+                         f"oracle: effectiveness of thruster T{k} in [0, 1], 0 = dead (fault_info = oracle)",
+                         "1", min=0.0, max=1.0)
         self.declare("Tm", "parameter", 50.0, "constant main-thruster force T3 = Tm (eq. 7)", "N", min=0.0, max=150.0)
         self.declare("horizon", "parameter", 10, "prediction horizon N (steps)")
         self.declare("sample_time", "parameter", 0.01, "controller sampling period T", "s")
@@ -65,7 +81,8 @@ class ControllerSlave(SafeSlave):
             self.declare(name, "output", 0.0, text, unit)
         self.declare("solve_time", "output", 0.0, "wall time of this step's computation", "s")
         self.declare("cost", "output", 0.0, "optimal cost J of this step (0 for BFTC)")
-        self.declare("status", "output", 0, "0 solved, 1 solver fallback used, 2 demand beyond the actuators")
+        self.declare("status", "output", 0, "0 solved, 1 solver fallback used, 2 not controllable: no yaw authority left, "
+                     "or the demand beyond the actuators for long")
         self.declare("fault_detected", "output", False, "a rudder-stuck fault is known to the controller")
         self.declare("fault_angle_est", "output", 0.0, "estimated (or oracle) stuck rudder angle", "rad")
         self._supervisor = None
@@ -91,8 +108,11 @@ class ControllerSlave(SafeSlave):
         self.T3 = float(self.Tm)
 
     def on_step(self, t, h):
-        if self.fault_info == "oracle" and self.fault_rudder_stuck:
-            self.check_range("fault_rudder_angle")
+        if self.fault_info == "oracle":
+            if self.fault_rudder_stuck:
+                self.check_range("fault_rudder_angle")
+            self.check_range("fault_T1_effectiveness")
+            self.check_range("fault_T2_effectiveness")
         n = h / self.sample_time
         if abs(n - round(n)) > 1e-6 or round(n) < 1:
             raise InputError(f"communication step {h} s is not a multiple of sample_time {self.sample_time} s")
@@ -103,7 +123,9 @@ class ControllerSlave(SafeSlave):
     def _sample(self, t: float) -> None:
         start = time.perf_counter()
         meas = Measurement(t, self.x, self.y, self.psi, self.u, self.v, self.r, self.delta_R_meas)
-        oracle = FaultInfo(bool(self.fault_rudder_stuck), float(self.fault_rudder_angle))
+        oracle = FaultInfo(bool(self.fault_rudder_stuck), float(self.fault_rudder_angle),
+                           float(self.fault_T1_effectiveness), float(self.fault_T2_effectiveness),
+                           bool(self.fault_rudder_stuck_at_current))
         cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle)
         self.fault_detected = known.rudder_stuck
         self.fault_angle_est = known.alpha if known.rudder_stuck else 0.0

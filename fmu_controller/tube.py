@@ -34,7 +34,7 @@ def lqr_dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tupl
     return P, K
 
 
-def mrpi_box(A_K: np.ndarray, w_bar: np.ndarray, s_max: int = 200, tol: float = 1e-3) -> np.ndarray:
+def mrpi_box(A_K: np.ndarray, w_bar: np.ndarray, s_max: int = 5000, tol: float = 1e-3) -> np.ndarray:
     """Outer box of S_K(inf) = sum_i A_K^i W for the box W = {|w| <= w_bar} (Rakovic et al. 2005).
 
     F_s = sum_{i<s} |A_K^i| w_bar, with s the first index where A_K^s W is inside alpha W

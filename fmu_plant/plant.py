@@ -2,8 +2,18 @@
 
 Signal flow of one step (commanded and applied actuator values are separate signals)::
 
-    Theta_cmd --saturate (eq. 13, rudder limits of eq. 6)--> --rudder-stuck fault (eq. 6)-->
+    Theta_cmd --saturate (eq. 13, rudder limits of eq. 6)--> --thruster effectiveness e1, e2-->
+    --rudder-stuck fault (eq. 6: at alpha, or frozen at its angle when the fault occurred)-->
     Theta_applied --B_tau(u) (eq. 5)--> tau --> eq. (4) with d = d_held + d_sin(t) --> RK4
+
+Faults (all from ``auv_model.model``):
+
+* loss of effectiveness of T1 / T2: the applied thrust is e_i * sat(T_i), e_i in [0, 1];
+* rudder stuck at a given angle alpha (``rudder_stuck``);
+* rudder stuck at its current angle (``stuck_at_current``): at the first step it is set, the
+  rudder freezes at the angle it was applying (``rudder_applied``, latched in
+  ``rudder_latched``) and keeps it until the fault is cleared. ``rudder_stuck`` takes
+  precedence when both are set.
 """
 from __future__ import annotations
 
@@ -47,13 +57,35 @@ class AUVPlantModel:
     params: AUVParameters = TABLE1
     state: np.ndarray = field(default_factory=lambda: np.zeros(6))
     disturbance: SinusoidalDisturbance = field(default_factory=SinusoidalDisturbance)
+    rudder_applied: float = 0.0
+    """rudder angle applied over the last step [rad] (what a stuck-at-current fault freezes)"""
+    rudder_latched: float | None = None
+    """angle frozen by the stuck-at-current fault while it is active, else None [rad]"""
 
-    def applied_actuators(self, Theta_cmd, rudder_stuck: bool, stuck_angle: float) -> np.ndarray:
-        """Theta actually applied: saturated command, then the stuck rudder (eqs. 6, 13)."""
+    def applied_actuators(self, Theta_cmd, rudder_stuck: bool, stuck_angle: float,
+                          effectiveness=(1.0, 1.0), stuck_at_current: bool = False) -> np.ndarray:
+        """Theta actually applied: saturated command, thruster effectiveness, then the stuck rudder.
+
+        Does not change the plant: with ``stuck_at_current`` the angle is the latched one (or,
+        before :meth:`latch` has run, the angle applied over the last step).
+        """
         if rudder_stuck and not (self.params.delta_R_min <= stuck_angle <= self.params.delta_R_max):
             raise ValueError(f"rudder_stuck_angle = {stuck_angle} rad lies outside the rudder range "
                              f"[{self.params.delta_R_min}, {self.params.delta_R_max}] rad (eq. 6)")
-        return model.apply_rudder_stuck(model.saturate(Theta_cmd, self.params), rudder_stuck, stuck_angle)
+        Theta = model.apply_thruster_effectiveness(model.saturate(Theta_cmd, self.params), *effectiveness)
+        if rudder_stuck:
+            return model.apply_rudder_stuck(Theta, True, stuck_angle)
+        if stuck_at_current:
+            frozen = self.rudder_applied if self.rudder_latched is None else self.rudder_latched
+            return model.apply_rudder_stuck(Theta, True, frozen)
+        return Theta
+
+    def latch(self, stuck_at_current: bool) -> None:
+        """Stuck-at-current fault: freeze the rudder at its present angle on the rising edge, release when cleared."""
+        if stuck_at_current and self.rudder_latched is None:
+            self.rudder_latched = float(self.rudder_applied)
+        elif not stuck_at_current:
+            self.rudder_latched = None
 
     def derivative(self, t: float, state: np.ndarray, Theta: np.ndarray, d_held: np.ndarray) -> np.ndarray:
         """eq. (4) with tau = B_tau(u(t)) Theta (eq. 5) and d = d_held + d_sin(t)."""
@@ -68,3 +100,4 @@ class AUVPlantModel:
         if not np.all(np.isfinite(new_state)):
             raise FloatingPointError(f"integration from t = {t} over h = {h} gave a non-finite state")
         self.state = new_state
+        self.rudder_applied = float(Theta_applied[3])
