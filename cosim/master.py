@@ -21,7 +21,10 @@ Algorithm (:func:`run_system`), on fmpy's FMU2Slave through :class:`cosim.fmu_in
      outputs at t, so a command computed in the step t -> t + h reaches its consumer at t + h;
    * ``gauss-seidel``: the FMUs are stepped one after another in the case's order (plant
      first), each with its inputs set from the freshest outputs (those of FMUs already
-     stepped to t + h, the others' at t);
+     stepped to t + h, the others' at t). The controller then plans from the plant's state at
+     t + h, so the master sets its ``delay_compensation`` parameter to false (when it has one):
+     both schemes then apply each command over the same interval and agree up to the
+     controller's one-step prediction error;
 
 4. record every output at t + h.
 
@@ -280,6 +283,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for c in chosen:
             system = case.system(c, overrides)
             variables = {f.name: described.setdefault(f.fmu, describe(f.fmu)) for f in system.fmus}
+            if coupling == "gauss-seidel" and "delay_compensation" in variables.get("controller", {}):
+                # the plant is stepped first and the controller sees its fresh outputs: no delay to compensate
+                system = case.system(c, {**overrides, "delay_compensation": False})
             systems[c] = validate_system(system, variables, where=f"{case.path.name} [controllers.{c}]")
     except (CaseError, ScenarioError) as exc:
         return _fail(2, str(exc))

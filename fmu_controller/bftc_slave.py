@@ -38,4 +38,4 @@ class BFTC(ControllerSlave):
     def make_law(self):
         gains = BFTCGains(**{f.name: getattr(self, f.name) for f in fields(BFTCGains)})
         return BacksteppingFTC(Tm=float(self.Tm), sample_time=float(self.sample_time),
-                               d_bar_N=float(self.d_bar_N), gains=gains)
+                               d_bar_N=float(self.d_bar_N), gains=gains, params=self.model_parameters())

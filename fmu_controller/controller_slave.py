@@ -10,7 +10,9 @@ inputs      x, y [m], psi [rad], u, v [m/s], r [rad/s], delta_R_meas [rad], psi_
 outputs     T1, T2, T3 [N], delta_R_cmd [rad]; solve_time [s], cost [1], status (Integer, 0 = solved),
             fault_detected (Boolean), fault_angle_est [rad]
 parameters  Tm [N], horizon, sample_time [s], fault_tolerant, fault_info ("detect" | "oracle"),
-            weights, disturbance bound d_bar_*, detection threshold and persistence
+            weights, disturbance bound d_bar_*, detection threshold and persistence,
+            delay_compensation, and the prediction model's AUV parameters under the plant's names
+            (m, I_z, ..., N_uud: set them to the plant's when the plant runs another parameter set)
 
 Swapping FTMPC.fmu for BFTC.fmu in a system needs no other change.
 
@@ -22,8 +24,11 @@ see docs/sweeps.md for what that gives).
 Loop timing: in co-simulation the command computed in doStep(t_k -> t_k + h) from the inputs
 at t_k reaches the plant at t_k + h (Jacobi coupling, and Gauss-Seidel with the plant stepped
 first). Each controller therefore plans from the state predicted one sample ahead with the
-command already on its way (see ``delay_compensation``), so its commands suit the instant at
-which they are applied.
+command already on its way (parameter ``delay_compensation``, default true), so its commands suit
+the instant at which they are applied. A Gauss-Seidel master that steps the plant first and then
+gives the controller the plant's fresh outputs removes that delay; turn the compensation off there
+(``python -m cosim.master --coupling gauss-seidel`` does so), and the two schemes give the same
+trajectories up to the one-step prediction error.
 
 The controller computes once per ``sample_time``; a communication step that is a multiple of
 it runs several samples; a step that is not aligned is refused with a message.
@@ -34,6 +39,7 @@ import math
 import time
 from typing import Any
 
+from auv_model.parameters import AUVParameters
 from fmu_common.slave import InputError, SafeSlave
 from fmu_controller.detection import RudderStuckDetector
 from fmu_controller.signals import FaultInfo, Measurement
@@ -74,6 +80,9 @@ class ControllerSlave(SafeSlave):
         for ch, unit, amp in (("X", "N", 0.5), ("Y", "N", 0.3), ("N", "N.m", 0.5)):
             self.declare(f"d_bar_{ch}", "parameter", amp, f"disturbance bound |d_{ch}| <= d_bar_{ch}", unit)
         self.declare_law_parameters()
+        for row in AUVParameters.describe():  # the prediction model's parameters, named as the plant's
+            self.declare(row["name"], "parameter", float(row["value"]),
+                         f"model: {row['description']} [default source: {row['source']}]", row["unit"])
         for name, unit, text in (("T1", "N", "auxiliary thruster #1 command"),
                                  ("T2", "N", "auxiliary thruster #2 command"),
                                  ("T3", "N", "main thruster command"),
@@ -94,6 +103,10 @@ class ControllerSlave(SafeSlave):
     def make_law(self):
         """Return the control law object (with ``step(meas, psi_ref, fault) -> Command``)."""
         raise NotImplementedError
+
+    def model_parameters(self) -> AUVParameters:
+        """The AUV parameters the law predicts with (the FMU's model parameters; Table 1 by default)."""
+        return AUVParameters(**{row["name"]: float(getattr(self, row["name"])) for row in AUVParameters.describe()})
 
     # -------------------------------------------------------------- FMI hooks
     def on_exit_initialization(self):

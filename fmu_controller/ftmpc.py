@@ -95,6 +95,8 @@ class MPCSettings:
     """disturbance bound per channel [N, N, N m] (eq. 3)"""
     moves: int = 10
     """free input moves over the horizon (move blocking; each held ceil(N / moves) steps)"""
+    delay_compensation: bool = True
+    """plan from the state predicted one sample ahead with the command on its way (loop timing)"""
     relin_tol: tuple[float, float, float] = (0.05, 0.02, 0.01)
     """re-linearise when u [m/s], v [m/s] or r [rad/s] moved more than this since the last time"""
     solver: str = "daqp"
@@ -282,7 +284,10 @@ class TubeMPC:
             return self._not_controllable(fault)
         sel = list(inputs)
         Theta_eff = Theta_on_way * self.effectiveness4(fault)   # what the plant applies (exact when e = 1)
-        z_pred = np.array(self.lateral.F(z, Theta_eff, u)).ravel()   # command on its way
+        if s.delay_compensation:
+            z_pred = np.array(self.lateral.F(z, Theta_eff, u)).ravel()   # command on its way
+        else:
+            z_pred = z
         cond = self._condensed(mode, z_pred, Theta_on_way, u)
         F_next = np.array(self.lateral.F(z_pred, Theta_eff, u)).ravel()
         c = F_next - cond.A @ z_pred - cond.B @ Theta_on_way[sel]        # exact at z_pred

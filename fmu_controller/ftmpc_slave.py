@@ -36,6 +36,9 @@ class FTMPC(ControllerSlave):
         self.declare("moves", "parameter", _DEFAULTS.moves, "free input moves over the horizon (move blocking)")
         self.declare("solver", "parameter", _DEFAULTS.solver, "CasADi conic plugin: daqp, qpoases or osqp")
         self.declare("max_iter", "parameter", _DEFAULTS.max_iter, "QP solver iteration limit")
+        self.declare("delay_compensation", "parameter", _DEFAULTS.delay_compensation,
+                     "plan from the state predicted one sample ahead with the command on its way "
+                     "(true for Jacobi coupling; false when the plant's fresh outputs arrive first)")
 
     def make_law(self):
         if self.solver not in ("daqp", "qpoases", "osqp"):
@@ -44,8 +47,9 @@ class FTMPC(ControllerSlave):
                                q_psi=self.q_psi, q_v=self.q_v, q_r=self.q_r, r_Y=self.r_Y, r_N=self.r_N,
                                rho_Theta=self.rho_Theta, moves=int(self.moves),
                                d_bar=(self.d_bar_X, self.d_bar_Y, self.d_bar_N),
-                               solver=self.solver, max_iter=int(self.max_iter))
-        law = TubeMPC(settings)
+                               solver=self.solver, max_iter=int(self.max_iter),
+                               delay_compensation=bool(self.delay_compensation))
+        law = TubeMPC(settings, self.model_parameters())
         for name, mode in law.modes.items():
             self.info(f"tube ({name}): tightened input bounds {mode.tube.lb.round(3).tolist()} .. "
                       f"{mode.tube.ub.round(3).tolist()}, S_K box {mode.tube.s_bar.tolist()}, eps {mode.tube.eps:.4g}")
