@@ -1,5 +1,9 @@
 """Build the project's FMUs into ``build/`` with pythonfmu: ``python -m cosim.build [--force] [NAME ...]``.
 
+Without NAMEs it also writes, for every case in ``cosim/cases`` and each of its controllers, the
+SSP package ``build/<case>-<controller>.ssp`` and the OSP scenario ``build/<case>-scenario.json``
+(:mod:`cosim.ssp`; rewritten only when their content changes; ``--no-ssp`` skips them).
+
 Each FMU bundles the same project packages (``BUNDLED_PACKAGES``) under the same names, so two
 FMUs loaded into one process share one identical copy (pythonfmu caches modules by name), and
 each FMU's script has a unique module name. A build is skipped when the FMU is newer than every
@@ -98,12 +102,18 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.build", description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default: all of {', '.join(FMUS)})")
     parser.add_argument("--force", action="store_true", help="rebuild even when up to date")
+    parser.add_argument("--no-ssp", action="store_true",
+                        help="do not write the cases' SSP packages and scenario files (written only without NAMEs)")
     args = parser.parse_args(argv)
     try:
         ensure_built(args.names or None, force=args.force, quiet=False)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if not args.names and not args.no_ssp:
+        from cosim.ssp import ensure_ssps
+
+        ensure_ssps(quiet=False, build=False)
     return 0
 
 
