@@ -4,11 +4,43 @@ Resolves value references once (as fmpy's own Recorder does), keeps the FMU's lo
 (pythonfmu drops them unless logging is on, so logging is always on), turns a non-OK status
 into an ``FmuError`` that carries those messages, and removes the folder ``fmpy.extract``
 made when the instance is closed.
+
+Log messages: FMI loggers are variadic, so they go through FMPy's native proxy, which formats
+the message and calls *one* process-wide Python function: the last one registered with
+``addLoggerProxy``. Registering a logger per instance therefore sent every instance's messages
+to the most recently created instance, and to a freed ctypes thunk once that instance was
+garbage-collected (a crash waiting for the next FMU message). Here every instance registers the
+same module-level, never-freed dispatcher, and passes its own id as the FMU's
+``componentEnvironment``, which the FMU hands back with each message; the dispatcher finds the
+instance by that id. Messages of FMUs instantiated by other code (e.g. ``fmpy.simulate_fmu``)
+that reach the dispatcher are printed to stderr. Memory callbacks are module-level too.
+
+Unloading (the crash at interpreter exit, "corrupted double-linked list"): the binary of every
+pythonfmu 0.7 FMU keeps its interpreter guard in a static ``std::shared_ptr`` and resets it from
+an ELF destructor (``finalizePythonInterpreter``). At process exit the C++ static destructor
+runs first (from ``exit``'s atexit list) and frees the guard, then the ELF destructor (from
+``_dl_fini``) "resets" the freed shared_ptr and decrements a counter inside the freed heap block:
+a use-after-free write, found with valgrind. Whether it corrupts malloc's free lists depends on
+the heap's state, hence an abort in some runs only, after the results were written. A library
+unloaded by ``dlclose`` runs the two in the other order and is safe, but the first pythonfmu
+library loaded in a process can never be unloaded (it defines GNU-unique symbols), so it is
+always still there at exit. Our FMUs guard against it themselves (``fmu_common.runtime``); for
+any other pythonfmu FMU, :meth:`FmuInstance.close` calls the library's
+``finalizePythonInterpreter`` after freeing the instance, which empties the guard while it is
+alive, and an ``atexit`` hook does the same for every pythonfmu library still loaded (e.g. by
+libcosim); an emptied guard makes both exit-time destructors no-ops. See docs/hosting.md.
 """
 from __future__ import annotations
 
+import atexit
+import ctypes
+import itertools
+import os
 import shutil
-from ctypes import byref
+import sys
+import threading
+import weakref
+from ctypes import byref, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Optional
@@ -28,6 +60,80 @@ except ImportError:  # pragma: no cover - FMUs can be run without pythonfmu inst
     pass
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+# componentEnvironment id -> FmuInstance, for the one logger FMPy's proxy calls (see the module doc)
+_BY_ENV: "weakref.WeakValueDictionary[int, FmuInstance]" = weakref.WeakValueDictionary()
+_ENV_IDS = itertools.count(1)
+_ENV_LOCK = threading.Lock()
+
+
+def _dispatch_log(env, instance_name, status, category, message) -> None:
+    try:
+        target = _BY_ENV.get(int(env)) if env else None
+        if target is not None:
+            target._log(env, instance_name, status, category, message)
+        else:
+            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+            name = instance_name.decode("utf-8", "replace") if instance_name else "?"
+            text = message.decode("utf-8", "replace") if message else ""
+            print(f"[{label}] [{name}] {text}", file=sys.stderr)
+    except Exception:  # noqa: BLE001 - an exception must not propagate into the FMU's C code
+        pass
+
+
+def _release_pythonfmu_state(lib) -> bool:
+    """Empty a pythonfmu binary's static interpreter guard (see the module doc); False if not pythonfmu's."""
+    fn = getattr(lib, "finalizePythonInterpreter", None)
+    if fn is None:
+        return False
+    fn.restype, fn.argtypes = None, []
+    fn()
+    return True
+
+
+def loaded_fmu_libraries() -> list[str]:
+    """Paths of the FMU binaries (``.../binaries/linux64/*.so``) mapped into this process (Linux)."""
+    try:
+        with open("/proc/self/maps") as fh:
+            lines = fh.readlines()
+    except OSError:
+        return []
+    paths = []
+    for line in lines:
+        parts = line.split(None, 5)
+        if len(parts) == 6 and "/binaries/linux64/" in parts[5]:
+            path = parts[5].strip()
+            path = path[:-len(" (deleted)")] if path.endswith(" (deleted)") else path
+            if path.endswith(".so") and path not in paths:
+                paths.append(path)
+    return paths
+
+
+def release_pythonfmu_runtimes() -> int:
+    """Empty the interpreter guard of every pythonfmu library still loaded; return how many.
+
+    Safe while instances still exist (each keeps its own reference to the guard) and in a process
+    whose interpreter was started by the host (the guard then never finalizes Python).
+    """
+    count = 0
+    mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_LAZY", 1)
+    for path in loaded_fmu_libraries():
+        try:
+            lib = ctypes.CDLL(path, mode=mode)   # the loaded library itself (no new load), even if deleted
+        except OSError:
+            continue
+        try:
+            count += _release_pythonfmu_state(lib)
+        except Exception:  # noqa: BLE001 - best effort at exit
+            pass
+    return count
+
+
+atexit.register(release_pythonfmu_runtimes)
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
+_ALLOCATE = fmi2CallbackAllocateMemoryTYPE(calloc)
+_FREE = fmi2CallbackFreeMemoryTYPE(free)
 
 
 class FmuError(RuntimeError):
@@ -54,12 +160,16 @@ class FmuInstance:
         self.messages: list[LogMessage] = []
         self._on_log = on_log
         self._unzipdir = extract(str(self.path))
+        with _ENV_LOCK:
+            self._env = next(_ENV_IDS)
+            _BY_ENV[self._env] = self
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks.logger = _LOGGER
+        self._callbacks.allocateMemory = _ALLOCATE
+        self._callbacks.freeMemory = _FREE
+        self._callbacks.componentEnvironment = c_void_p(self._env)
         from fmpy.logging import addLoggerProxy
-        addLoggerProxy(byref(self._callbacks))
+        addLoggerProxy(byref(self._callbacks))   # (re)points FMPy's one proxy target at _LOGGER
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipdir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=instance_name)
@@ -182,8 +292,13 @@ class FmuInstance:
                 self.slave.terminate()
             except Exception:  # noqa: BLE001 - freeing matters more than a terminate status
                 pass
+            try:   # FMU2Slave.freeInstance, with the pythonfmu guard emptied before the library goes
+                self.slave.fmi2FreeInstance(self.slave.component)
+                _release_pythonfmu_state(self.slave.dll)
+            except Exception:  # noqa: BLE001
+                pass
             try:
-                self.slave.freeInstance()
+                self.slave.freeLibrary()
             except Exception:  # noqa: BLE001
                 pass
         if getattr(self, "_unzipdir", None):

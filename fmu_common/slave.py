@@ -27,6 +27,7 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+from .runtime import guard_pythonfmu_exit
 from .units import base_unit_attributes
 
 _CAUSALITY = {
@@ -86,6 +87,16 @@ class SafeSlave(Fmi2Slave):
         """Inverse of :meth:`internal_state`."""
 
     # ----------------------------------------------------------------- helpers
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: Optional[str] = None, debug=None):  # noqa: ARG002
+        """pythonfmu's ``log`` with every ``%`` doubled.
+
+        pythonfmu hands the text to the host's fmi2CallbackLogger as its *format* argument, which
+        FMI 2.0 defines as a printf format string: hosts (FMPy's logger proxy, libcosim, FMIL)
+        format it with the variadic arguments, so a ``%s`` in a message (a parameter value, a
+        URL-encoded path) made them read arguments that were never passed and crash.
+        """
+        super().log(str(msg).replace("%", "%%"), status, category)
+
     def error(self, message: str) -> None:
         self.log(f"[{self.instance_name}] {message}", Fmi2Status.error)
 
@@ -124,6 +135,8 @@ class SafeSlave(Fmi2Slave):
             self.on_exit_initialization()
         except Exception as exc:  # noqa: BLE001 - must not reach pythonfmu
             self._latch("initialisation", exc)
+        # after the law's libraries are loaded: see fmu_common.runtime (pythonfmu 0.7's exit-time defect)
+        guard_pythonfmu_exit()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._failure is not None:

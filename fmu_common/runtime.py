@@ -1,0 +1,131 @@
+"""Make a pythonfmu 0.7 FMU binary safe to unload and to exit with, in any host (Linux).
+
+The defect (pythonfmu 0.7.0's C++ runtime, ``binaries/linux64/<id>.so``): the binary holds its
+interpreter guard in a static ``std::shared_ptr<PyState>`` and "resets" it from an ELF destructor
+``finalizePythonInterpreter``. At process exit the C++ static destructor of the shared_ptr runs
+first (``exit``'s atexit list) and frees the guard; ``_dl_fini`` then runs the ELF destructor,
+which decrements a counter inside the freed heap block (a use-after-free write, seen with
+valgrind). Depending on the heap's state that write corrupts malloc's free lists: an abort such as
+"corrupted double-linked list" at the end of a run that had written its results. The first
+pythonfmu binary loaded in a process is never unloaded (it defines GNU-unique symbols), so it is
+always there at exit; an unloaded one (``dlclose``) runs the two destructors in the safe order.
+
+In a host that is not Python (libcosim's ``cosim``, a C program), the guard also owns the
+interpreter and finalizes it from that ELF destructor, i.e. after the static destructors of the
+extension libraries the FMU imported (casadi, DAQP): Python then destroys casadi objects whose
+library is already torn down and the process crashes at exit.
+
+The remedy, from inside the FMU: register ``finalizePythonInterpreter`` of every loaded pythonfmu
+binary with ``__cxa_atexit``, keyed to that binary's ``__dso_handle``, *after* the extension
+libraries were loaded (at the end of initialisation). Exit handlers run in reverse order of
+registration, so the guard is emptied while it is alive, and Python finalized while casadi is
+intact; both destructors of the binary then find an empty guard. Keyed to the binary, the handler
+also runs (harmlessly) and is dropped when the host unloads the binary, so it never points into an
+unloaded library. Anything unexpected (no symbol table, not ELF64, not Linux) skips the remedy.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import struct
+import sys
+from typing import Optional
+
+__all__ = ["guard_pythonfmu_exit", "pythonfmu_libraries"]
+
+_FN = "finalizePythonInterpreter"
+_SYMTAB: dict[tuple, Optional[int]] = {}   # (st_dev, st_ino, st_size, st_mtime_ns) -> st_value of __dso_handle
+
+
+class _DlInfo(ctypes.Structure):
+    _fields_ = [("dli_fname", ctypes.c_char_p), ("dli_fbase", ctypes.c_void_p),
+                ("dli_sname", ctypes.c_char_p), ("dli_saddr", ctypes.c_void_p)]
+
+
+def _symtab_value(path: str, name: bytes) -> Optional[int]:
+    """st_value of symbol ``name`` in the ELF64 little-endian file's .symtab (None if absent)."""
+    with open(path, "rb") as fh:
+        data = fh.read()
+    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+        return None
+    shoff = struct.unpack_from("<Q", data, 0x28)[0]
+    shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
+    for sec in sections:
+        if sec[1] != 2:                       # SHT_SYMTAB
+            continue
+        strtab_offset = sections[sec[6]][4]
+        for i in range(sec[5] // 24):
+            st_name, _, _, _, st_value, _ = struct.unpack_from("<IBBHQQ", data, sec[4] + 24 * i)
+            start = strtab_offset + st_name
+            if data[start:data.index(b"\0", start)] == name:
+                return st_value
+    return None
+
+
+def _exit_handler(path: str, libc) -> Optional[tuple[int, int]]:
+    """(address of finalizePythonInterpreter, the binary's __dso_handle) of a loaded binary, or None."""
+    st = os.stat(path)
+    key = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    if key not in _SYMTAB:
+        _SYMTAB[key] = _symtab_value(path, b"__dso_handle")
+    value = _SYMTAB[key]
+    if value is None:
+        return None
+    lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)   # the binary already loaded: no new load
+    try:
+        fn = getattr(lib, _FN, None)
+        if fn is None:
+            return None
+        fn_address = ctypes.cast(fn, ctypes.c_void_p).value
+        info = _DlInfo()
+        if not libc.dladdr(ctypes.c_void_p(fn_address), ctypes.byref(info)) or not info.dli_fbase:
+            return None
+        handle = info.dli_fbase + value
+        if ctypes.c_void_p.from_address(handle).value != handle:   # crtstuff: void *__dso_handle = &__dso_handle
+            return None
+        return fn_address, handle
+    finally:
+        libc.dlclose(ctypes.c_void_p(lib._handle))   # give back the reference RTLD_NOLOAD took
+
+
+def pythonfmu_libraries() -> list[str]:
+    """Paths of the FMU binaries (``.../binaries/linux64/*.so``) mapped into this process."""
+    try:
+        with open("/proc/self/maps") as fh:
+            lines = fh.readlines()
+    except OSError:
+        return []
+    out: list[str] = []
+    for line in lines:
+        parts = line.split(None, 5)
+        if len(parts) == 6 and "/binaries/linux64/" in parts[5]:
+            path = parts[5].strip()
+            if path.endswith(".so") and path not in out:     # a deleted file cannot be inspected: skipped
+                out.append(path)
+    return out
+
+
+def guard_pythonfmu_exit() -> int:
+    """Register the exit handler of every loaded pythonfmu binary (again: the latest registration
+    runs first at exit); return how many were registered. Never raises."""
+    if not sys.platform.startswith("linux"):
+        return 0
+    try:
+        libc = ctypes.CDLL(None)
+        register = libc.__cxa_atexit
+        register.restype = ctypes.c_int
+        register.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    except (OSError, AttributeError):
+        return 0
+    libc.dlclose.argtypes = [ctypes.c_void_p]
+    libc.dladdr.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    count = 0
+    for path in pythonfmu_libraries():
+        try:
+            entry = _exit_handler(path, libc)
+            if entry is not None and register(entry[0], None, entry[1]) == 0:
+                count += 1
+        except Exception:  # noqa: BLE001 - a remedy must never break the FMU
+            continue
+    return count
