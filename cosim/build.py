@@ -113,7 +113,11 @@ def main(argv=None) -> int:
     if not args.names and not args.no_ssp:
         from cosim.ssp import ensure_ssps
 
-        ensure_ssps(quiet=False, build=False)
+        try:
+            ensure_ssps(quiet=False, build=False)
+        except Exception as exc:  # noqa: BLE001 - the FMUs are built; say why the SSPs are not
+            print(f"error: writing the cases' SSP packages: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 1
     return 0
 
 
