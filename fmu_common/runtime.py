@@ -82,11 +82,25 @@ def _exit_handler(path: str, libc) -> Optional[tuple[int, int]]:
         if not libc.dladdr(ctypes.c_void_p(fn_address), ctypes.byref(info)) or not info.dli_fbase:
             return None
         handle = info.dli_fbase + value
+        if not any(lo <= handle and handle + 8 <= hi for lo, hi in _mapped_ranges(path)):
+            return None                        # the file on disk is not the one loaded: do not guess
         if ctypes.c_void_p.from_address(handle).value != handle:   # crtstuff: void *__dso_handle = &__dso_handle
             return None
         return fn_address, handle
     finally:
         libc.dlclose(ctypes.c_void_p(lib._handle))   # give back the reference RTLD_NOLOAD took
+
+
+def _mapped_ranges(path: str) -> list[tuple[int, int]]:
+    """Address ranges at which ``path`` is mapped into this process."""
+    ranges = []
+    with open("/proc/self/maps") as fh:
+        for line in fh:
+            parts = line.split(None, 5)
+            if len(parts) == 6 and parts[5].strip() == path:
+                lo, hi = parts[0].split("-")
+                ranges.append((int(lo, 16), int(hi, 16)))
+    return ranges
 
 
 def pythonfmu_libraries() -> list[str]:
