@@ -237,3 +237,24 @@ def test_master_summary_says_not_controllable_when_nothing_is_left():
     assert m["controllable"] is False
     assert m["not_controllable_samples"] == int(round((2.0 - 1.0) / H))   # every sample after the fault
     assert df["plant.delta_R"].iloc[-1] == df["plant.delta_R"][df["time"] >= 1.0].iloc[0]   # frozen
+
+
+def test_ftmpc_fmu_state_round_trip_keeps_a_lazily_built_mode():
+    from cosim.build import ensure_built
+    path = ensure_built(["FTMPC"])["FTMPC"]
+    cmd = ["T1", "T2", "T3", "delta_R_cmd", "cost", "status"]
+    with FmuInstance(path, "controller") as ctrl:
+        ctrl.initialize(parameters={"fault_info": "oracle"})
+        inputs = [{"u": 2.0, "psi": 0.01 * k, "v": 0.01, "r": 0.001 * k,
+                   "fault_T1_effectiveness": 0.0 if k >= 5 else 1.0} for k in range(30)]
+        for k in range(10):
+            ctrl.set(inputs[k]); ctrl.do_step(k * H, H)
+        saved = ctrl.get_state()
+        outs = []
+        for k in range(10, 30):
+            ctrl.set(inputs[k]); ctrl.do_step(k * H, H); outs.append(ctrl.get(cmd))
+        ctrl.set_state(saved)
+        again = []
+        for k in range(10, 30):
+            ctrl.set(inputs[k]); ctrl.do_step(k * H, H); again.append(ctrl.get(cmd))
+    assert again == outs and all(o["T1"] == 0.0 for o in outs)

@@ -1,0 +1,153 @@
+"""Figures of a sweep (:mod:`cosim.sweep`): heat maps of recovery time and max heading error over
+(fault parameter, fault time) per controller, and the fraction of recovered runs per controller.
+
+* ``heatmap_recovery_time_<fault_type>.png`` and ``heatmap_max_heading_error_<fault_type>.png``:
+  x = the stuck angle alpha [deg] (rudder-stuck faults) or the thruster effectiveness
+  (thruster faults; ``..._vs_effectiveness.png`` for a combined fault that has both), y = the
+  fault time [s]; one panel per controller (columns) and fault
+  information mode (rows). A cell aggregates the runs that differ only in the other axes
+  (e.g. the disturbance scale): the worst (largest) value; a recovery-time cell is grey with
+  "x" when any of its runs did not recover (or failed).
+* ``recovered_fraction.png``: per fault type, the fraction of runs (failed runs count as not
+  recovered) that recovered, per controller and fault information mode.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["make_figures"]
+
+
+def _mpl():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _wrap(text: str, width: int = 90) -> str:
+    import textwrap
+    return "\n".join(textwrap.fill(line, width) for line in text.splitlines())
+
+
+def _heatmap(plt, df, xcol, metric, label, title, path, recovery):
+    controllers = sorted(df["controller"].unique())
+    infos = sorted(df["fault_info"].astype(str).unique())
+    xs = np.sort(df[xcol].dropna().unique())
+    ys = np.sort(df["fault_time"].dropna().unique())
+    if len(xs) == 0 or len(ys) == 0:
+        return None
+    fig, axes = plt.subplots(len(infos), len(controllers), squeeze=False, layout="constrained",
+                             figsize=(max(4.0, 0.6 * len(xs) + 2.5) * len(controllers), (0.45 * len(ys) + 2.2) * len(infos)))
+    grids = {}
+    for i, info in enumerate(infos):
+        for j, ctrl in enumerate(controllers):
+            sub = df[(df["controller"] == ctrl) & (df["fault_info"].astype(str) == info)]
+            Z = np.full((len(ys), len(xs)), np.nan)
+            bad = np.zeros_like(Z, dtype=bool)
+            seen = np.zeros_like(Z, dtype=bool)
+            for (x, y), cell in sub.groupby([xcol, "fault_time"]):
+                a, b = int(np.searchsorted(ys, y)), int(np.searchsorted(xs, x))
+                seen[a, b] = True
+                values = cell[metric].to_numpy(dtype=float)
+                failed = ~cell["ok"].astype(bool).to_numpy()
+                if recovery:
+                    failed |= ~cell["recovered"].astype(bool).to_numpy()
+                if failed.any() or not np.isfinite(values).all():
+                    bad[a, b] = True
+                    finite = values[np.isfinite(values) & ~failed]
+                    if not recovery and finite.size:
+                        Z[a, b] = finite.max()
+                else:
+                    Z[a, b] = values.max()
+            grids[(i, j)] = (Z, bad, seen)
+    finite = np.concatenate([g[0][np.isfinite(g[0])] for g in grids.values()] + [np.zeros(0)])
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    if vmax <= vmin:
+        vmax = vmin + 1e-9
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.75")
+    image = None
+    for (i, j), (Z, bad, seen) in grids.items():
+        ax = axes[i][j]
+        image = ax.imshow(np.ma.masked_invalid(Z), origin="lower", aspect="auto", cmap=cmap, vmin=vmin, vmax=vmax)
+        for a in range(len(ys)):
+            for b in range(len(xs)):
+                if not seen[a, b]:
+                    continue
+                text = "x" if bad[a, b] and (recovery or not np.isfinite(Z[a, b])) else f"{Z[a, b]:.3g}"
+                ax.text(b, a, text, ha="center", va="center", fontsize=7,
+                        color="k" if not np.isfinite(Z[a, b]) or Z[a, b] > vmin + 0.6 * (vmax - vmin) else "w")
+        ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], fontsize=7)
+        ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
+        ax.set_xlabel("alpha [deg]" if xcol == "alpha_deg" else "thruster effectiveness")
+        ax.set_ylabel("fault time [s]")
+        ax.set_title(f"{controllers[j]} ({infos[i]})", fontsize=9)
+    fig.colorbar(image, ax=axes.ravel().tolist(), label=label)
+    fig.suptitle(_wrap(title), fontsize=9)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _recovered(plt, df, path, title):
+    types = sorted(df["fault_type"].astype(str).unique())
+    controllers = sorted(df["controller"].unique())
+    infos = sorted(df["fault_info"].astype(str).unique())
+    ncols = min(3, len(types))
+    nrows = -(-len(types) // ncols)
+    panel = max(3.5, 1.0 * len(controllers) * len(infos))
+    fig, axes = plt.subplots(nrows, ncols, squeeze=False, layout="constrained", figsize=(panel * ncols, 3.2 * nrows))
+    for extra in range(len(types), nrows * ncols):
+        axes[extra // ncols][extra % ncols].set_visible(False)
+    width = 0.8 / max(1, len(infos))
+    for k, ftype in enumerate(types):
+        ax = axes[k // ncols][k % ncols]
+        sub = df[df["fault_type"].astype(str) == ftype]
+        for i, info in enumerate(infos):
+            fr, ns = [], []
+            for ctrl in controllers:
+                cell = sub[(sub["controller"] == ctrl) & (sub["fault_info"].astype(str) == info)]
+                ns.append(len(cell))
+                fr.append(float(cell["recovered"].astype(bool).mean()) if len(cell) else np.nan)
+            pos = np.arange(len(controllers)) + (i - (len(infos) - 1) / 2) * width
+            bars = ax.bar(pos, fr, width, label=info)
+            for bar, f, n in zip(bars, fr, ns):
+                if n:
+                    ax.text(bar.get_x() + bar.get_width() / 2, (0 if np.isnan(f) else f) + 0.02, f"n={n}",
+                            ha="center", fontsize=7)
+        ax.set_xticks(range(len(controllers)), controllers)
+        ax.set_ylim(0, 1.15)
+        ax.set_ylabel("fraction recovered")
+        ax.set_title(ftype, fontsize=9)
+        ax.legend(title="fault info", fontsize=7, title_fontsize=7)
+    fig.suptitle(_wrap(title), fontsize=9)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def make_figures(df, out_dir: Path, title: str = "") -> list[Path]:
+    """Write the sweep's figures into ``out_dir``; return their paths."""
+    plt = _mpl()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ftype, sub in df.groupby(df["fault_type"].astype(str)):
+        for xcol in ("alpha_deg", "effectiveness"):
+            if xcol not in sub or sub[xcol].isna().all():
+                continue
+            sub_x = sub[sub[xcol].notna() & sub["fault_time"].notna()]
+            tag = ftype.replace("+", "_")
+            if xcol == "effectiveness" and "alpha_deg" in sub and sub["alpha_deg"].notna().any():
+                tag += "_vs_effectiveness"      # a combined fault: one map over alpha, one over effectiveness
+            for metric, label, name, recovery in (
+                    ("recovery_time_s", "recovery time [s] (x: not recovered)", "recovery_time", True),
+                    ("max_heading_error_deg", "max |heading error| after the fault [deg]", "max_heading_error", False)):
+                p = _heatmap(plt, sub_x, xcol, metric, label, f"{title}\n{ftype}: {label}",
+                             out_dir / f"heatmap_{name}_{tag}.png", recovery)
+                if p is not None:
+                    paths.append(p)
+    paths.append(_recovered(plt, df, out_dir / "recovered_fraction.png", title))
+    return paths
