@@ -1,7 +1,9 @@
 """FTMPC.fmu: the fault-tolerant tube MPC of the paper (eqs. 16-30) as an FMI 2.0 co-simulation slave.
 
 ``fault_tolerant = false`` makes the same FMU the conventional MPC: it plans with the healthy
-actuator model over [T1, T2, delta_R] and never reconfigures. Ports: see
+actuator model over [T1, T2, delta_R] and never reconfigures. With fault_info = "oracle" and a known thruster
+fault (fault_T1/T2_effectiveness) FTMPC re-plans with the thruster columns of B_tau scaled (docs/ftmpc.md).
+Ports: see
 ``fmu_controller.controller_slave``; the law: ``fmu_controller.ftmpc``.
 """
 try:
