@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import shutil
 import sys
 import tempfile
@@ -328,52 +327,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _run_all(case, chosen, systems, files, out_dir, args) -> int:
-    from cosim import metrics
-    from cosim.atomic import atomic_directory
+    from cosim.master import write_runs
 
-    show_bar = sys.stderr.isatty() and not args.quiet
-    fault_time = metrics.fault_time(case)
-    labels = {c: case.controllers[c].label for c in chosen}
-    current = None
-    try:
-        with atomic_directory(out_dir) as tmp:
-            results = {}
-            for c in chosen:
-                current = c
-                bar = None
-                if show_bar:
-                    from tqdm import tqdm
-                    bar = tqdm(total=systems[c].n_steps, desc=f"{case.name} {c} (libcosim)", unit="step",
-                               file=sys.stderr, leave=False)
-                try:
-                    df = run_ssp(files[c][0], files[c][1] if systems[c].scenario is not None else None, systems[c],
-                                 progress=bar.update if bar is not None else None,
-                                 log_level="ERROR" if args.quiet else "WARNING")
-                finally:
-                    if bar is not None:
-                        bar.close()
-                df.to_csv(tmp / f"{c}.csv", index=False)
-                results[c] = df
-            current = None
-            summary = metrics.summarize(case, results, fault_time, coupling="jacobi",
-                                        fault_info=args.fault_info, labels=labels)
-            summary["engine"] = "libcosim"
-            (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-            if not args.no_plots:
-                from cosim import plots
-                plots.make_figures(results, tmp, fault_time=fault_time, labels=labels, figures=case.figures,
-                                   title=f"{case.name} (libcosim): {case.description}")
-    except LibcosimError as exc:
-        return _fail(1, f"{case.name} [{current}]: {exc}; no results written")
-    except KeyboardInterrupt:
-        return _fail(130, "interrupted; no results written")
-    except Exception as exc:  # noqa: BLE001
-        where = f" [{current}]" if current else ""
-        return _fail(1, f"{case.name}{where}: {type(exc).__name__}: {exc}; no results written")
-    if not args.quiet:
-        print(metrics.format_table(summary))
-        print(f"results in {out_dir}/", file=sys.stderr)
-    return 0
+    def run_one(c: str, bar):
+        return run_ssp(files[c][0], files[c][1] if systems[c].scenario is not None else None, systems[c],
+                       progress=bar.update if bar is not None else None,
+                       log_level="ERROR" if args.quiet else "WARNING")
+
+    return write_runs(case, chosen, systems, run_one, out_dir, coupling="jacobi", fault_info=args.fault_info,
+                      plots=not args.no_plots, quiet=args.quiet, engine="libcosim", failures=(LibcosimError,))
 
 
 if __name__ == "__main__":

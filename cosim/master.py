@@ -44,7 +44,7 @@ from cosim.case import COUPLINGS, CaseError, System, describe, load_case, valida
 from cosim.fmu_instance import FmuError, FmuInstance, LogMessage
 from cosim.scenario import Modifiers, ScenarioError, apply_step
 
-__all__ = ["RunError", "run_system", "main"]
+__all__ = ["RunError", "run_system", "write_runs", "main"]
 
 
 class RunError(RuntimeError):
@@ -290,13 +290,36 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (CaseError, ScenarioError) as exc:
         return _fail(2, str(exc))
 
+    console = _Console(args.quiet)
+
+    def run_one(c: str, bar):
+        console.bar = bar
+        try:
+            return run_system(systems[c], coupling, on_log=console.log,
+                              progress=bar.update if bar is not None else None)
+        finally:
+            console.bar = None
+
+    return write_runs(case, chosen, systems, run_one, out_dir, coupling=coupling, fault_info=args.fault_info,
+                      plots=not args.no_plots, quiet=args.quiet)
+
+
+def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, out_dir: Path, *, coupling: str,
+               fault_info: Optional[str], plots: bool, quiet: bool, engine: Optional[str] = None,
+               failures: tuple = (RunError,)) -> int:
+    """Run each chosen controller with ``run_one(controller, progress_bar_or_None) -> DataFrame`` and
+    write, atomically, its CSV, ``summary.json`` and the figures into ``out_dir``; print the table.
+
+    Shared by this master and ``cosim.libcosim``. Returns the exit status: 0, 1 on a failed run
+    (an exception in ``failures``, or any other error, reported in one line), 130 on Ctrl-C.
+    """
     from cosim import metrics
     from cosim.atomic import atomic_directory
 
-    console = _Console(args.quiet)
-    show_bar = sys.stderr.isatty() and not args.quiet
+    show_bar = sys.stderr.isatty() and not quiet
     fault_time = metrics.fault_time(case)
     labels = {c: case.controllers[c].label for c in chosen}
+    suffix = f" ({engine})" if engine else ""
     current = None
     try:
         with atomic_directory(out_dir) as tmp:
@@ -306,34 +329,33 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 bar = None
                 if show_bar:
                     from tqdm import tqdm
-                    bar = tqdm(total=systems[c].n_steps, desc=f"{case.name} {c}", unit="step",
+                    bar = tqdm(total=systems[c].n_steps, desc=f"{case.name} {c}{suffix}", unit="step",
                                file=sys.stderr, leave=False)
-                console.bar = bar
                 try:
-                    df = run_system(systems[c], coupling, on_log=console.log,
-                                    progress=bar.update if bar is not None else None)
+                    df = run_one(c, bar)
                 finally:
                     if bar is not None:
                         bar.close()
-                    console.bar = None
                 df.to_csv(tmp / f"{c}.csv", index=False)
                 results[c] = df
             current = None
             summary = metrics.summarize(case, results, fault_time, coupling=coupling,
-                                        fault_info=args.fault_info, labels=labels)
+                                        fault_info=fault_info, labels=labels)
+            if engine:
+                summary["engine"] = engine
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-            if not args.no_plots:
-                from cosim import plots
-                plots.make_figures(results, tmp, fault_time=fault_time, labels=labels,
-                                   figures=case.figures, title=f"{case.name}: {case.description}")
-    except RunError as exc:
+            if plots:
+                from cosim import plots as figures
+                figures.make_figures(results, tmp, fault_time=fault_time, labels=labels,
+                                     figures=case.figures, title=f"{case.name}{suffix}: {case.description}")
+    except failures as exc:
         return _fail(1, f"{case.name} [{current}]: {exc}; no results written")
     except KeyboardInterrupt:
         return _fail(130, "interrupted; no results written")
     except Exception as exc:  # noqa: BLE001 - e.g. disk full: one line, exit 1
         where = f" [{current}]" if current else ""
         return _fail(1, f"{case.name}{where}: {type(exc).__name__}: {exc}; no results written")
-    if not args.quiet:
+    if not quiet:
         print(metrics.format_table(summary))
         print(f"results in {out_dir}/", file=sys.stderr)
     return 0

@@ -94,7 +94,6 @@ def case1_rows(r: CaseResults) -> list[tuple[str, str, str, str]]:
 
 def case2_rows(r: CaseResults) -> list[tuple[str, str, str, str]]:
     ft, mpc = r.traces["ftmpc"], r.traces["mpc"]
-    fault = r.summary["fault_time_s"]
     e_ft, e_mpc = e_psi_deg(ft), e_psi_deg(mpc)
     t = ft["time"].to_numpy()
     t_switch = float(t[np.argmax(ft["plant.x"].to_numpy() > 55.0)])

@@ -69,7 +69,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional, Sequence
 
-from cosim.case import CASES_DIR, CONTROLLER_INSTANCE, Case, CaseError, ControllerConfig, System, case_path, load_case
+from cosim.case import CONTROLLER_INSTANCE, Case, CaseError, ControllerConfig, System, load_case
 from cosim.scenario import ScenarioError, parse_scenario
 
 __all__ = ["SweepError", "Spec", "load_spec", "expand", "make_system", "run_point", "run_sweep", "FmuFiles",

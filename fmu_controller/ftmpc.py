@@ -46,7 +46,7 @@ its outputs and its status are those of the rudder-only FTMPC exactly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import BUNDLED_PACKAGES, FMUS
+from cosim.build import BUNDLED_PACKAGES
 from cosim.case import Connection, FmuConfig, System
 from cosim.fmu_instance import FmuError, FmuInstance
 from cosim.master import RunError, run_system

@@ -27,22 +27,15 @@ def reference_trajectory(times):
     def d_of_t(t):
         return np.array([0.5 * math.sin(0.25 * math.pi * t), 0.3 * math.cos(0.2 * math.pi * t),
                          0.5 * math.sin(0.5 * math.pi * t)])
-    x, out, t0 = np.zeros(6), [], 0.0
+    x, out = np.zeros(6), []
     bounds = list(zip(SCHEDULE, SCHEDULE[1:] + [(STOP,) + SCHEDULE[-1][1:]]))
-    samples = iter(times)
-    t_next = next(samples)
     for (start, T1, T2, T3, dR, stuck, alpha), (end, *_rest) in bounds:
         applied = [min(max(T1, -50), 50), min(max(T2, -50), 50), min(max(T3, 0), 150),
                    alpha if stuck else min(max(dR, -math.pi / 6), math.pi / 6)]
-        pts = [t for t in times if start < t <= end + 1e-12]
         sol = solve_ivp(lambda t, s: model.state_derivative(s, model.tau_from_Theta(s[3], applied), d_of_t(t)),
-                        (start, end), x, method="DOP853", rtol=1e-12, atol=1e-12, t_eval=pts or None, dense_output=False)
-        if pts:
-            out += list(sol.y.T)
-        x = sol.y[:, -1] if not pts or pts[-1] < end else sol.y[:, -1]
-        if pts and pts[-1] < end:
-            x = solve_ivp(lambda t, s: model.state_derivative(s, model.tau_from_Theta(s[3], applied), d_of_t(t)),
-                          (pts[-1], end), sol.y[:, -1], method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+                        (start, end), x, method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
+        out += [sol.sol(t) for t in times if start < t <= end + 1e-12]
+        x = sol.y[:, -1]
     return np.array(out)
 
 
