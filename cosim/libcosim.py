@@ -35,7 +35,8 @@ from ctypes import POINTER, c_char_p, c_double, c_int, c_int64, c_size_t, c_uint
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
-from cosim.case import CASES_DIR, CaseError, System, describe, load_case, validate_system
+from cosim.case import CASES_DIR, CaseError, System, describe, validate_system
+from cosim.master import CommandError, _fail, add_run_arguments, build_fmus, select_run
 from cosim.scenario import ScenarioError
 
 __all__ = ["LibcosimError", "run_ssp", "main"]
@@ -251,21 +252,11 @@ def _parser() -> argparse.ArgumentParser:
         description="Run a case through OSP libcosim (libcosimpy) from its generated SSP and scenario, and "
                     "write the same CSVs, summary.json and figures as python -m cosim.master.",
         epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run.")
-    parser.add_argument("case", help="case1 | case2 | case3 (cosim/cases/<name>.toml) or a path to a case .toml")
-    parser.add_argument("--controllers", metavar="A,B",
-                        help="comma-separated subset of the case's controllers to run (default: all of them)")
-    parser.add_argument("--out", metavar="DIR", type=Path,
-                        help="output directory (default: results/<case>-libcosim/); replaced atomically on success")
-    parser.add_argument("--no-plots", action="store_true", help="write CSVs and summary.json only, no PNG figures")
-    parser.add_argument("--fault-info", choices=("oracle", "detect"),
-                        help="override the controllers' fault_info parameter (written into the SSP's binding)")
+    add_run_arguments(parser, out_help="output directory (default: results/<case>-libcosim/); replaced atomically "
+                                       "on success",
+                      fault_info_help="override the controllers' fault_info parameter (written into the SSP's binding)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no table, FMU errors only")
     return parser
-
-
-def _fail(code: int, message: str) -> int:
-    print(f"error: {' '.join(message.split())}", file=sys.stderr)
-    return code
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -276,36 +267,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except SystemExit as exc:
         return int(exc.code or 0)
     try:
-        case = load_case(args.case)
-    except (CaseError, ScenarioError) as exc:
-        return _fail(2, str(exc))
-    if case.coupling != "jacobi":
-        return _fail(2, f"{case.name}: coupling {case.coupling!r}: libcosim's fixed-step algorithm is Jacobi only")
-    if args.controllers:
-        chosen = [c.strip() for c in args.controllers.split(",") if c.strip()]
-        unknown = [c for c in chosen if c not in case.controllers]
-        if unknown or not chosen:
-            return _fail(2, f"--controllers: unknown controller(s) {unknown} for {case.name}; "
-                            f"choose from {', '.join(case.controllers)}")
-    else:
-        chosen = list(case.controllers)
-    out_dir = args.out if args.out is not None else Path("results") / f"{case.name}-libcosim"
-    if out_dir.exists() and not out_dir.is_dir():
-        return _fail(2, f"--out: {out_dir} exists and is not a directory")
-    overrides = {"fault_info": args.fault_info} if args.fault_info else {}
-    try:
+        case, chosen, out_dir, overrides = select_run(args, lambda case: Path("results") / f"{case.name}-libcosim")
+        if case.coupling != "jacobi":
+            raise CommandError(2, f"{case.name}: coupling {case.coupling!r}: libcosim's fixed-step algorithm is "
+                                  f"Jacobi only")
         _lib()
+        build_fmus(case, chosen)
     except LibcosimError as exc:
         return _fail(1, str(exc))
+    except CommandError as exc:
+        return _fail(exc.code, str(exc))
 
     from cosim import ssp as ssp_mod
-    from cosim.build import FMUS, ensure_built
 
-    names = [n for n in case.fmu_names(chosen) if n in FMUS]
-    try:
-        ensure_built(names, quiet=True)
-    except Exception as exc:  # noqa: BLE001
-        return _fail(1, f"could not build the FMUs {names}: {type(exc).__name__}: {exc}")
     own_case = case.path.resolve().parent == CASES_DIR.resolve() and not overrides
     ssp_dir = ssp_mod.BUILD_DIR if own_case else Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
     try:

@@ -44,7 +44,7 @@ from cosim.case import COUPLINGS, CaseError, System, describe, load_case, valida
 from cosim.fmu_instance import FmuError, FmuInstance, LogMessage
 from cosim.scenario import Modifiers, ScenarioError, apply_step
 
-__all__ = ["RunError", "run_system", "write_runs", "main"]
+__all__ = ["RunError", "CommandError", "run_system", "write_runs", "select_run", "build_fmus", "main"]
 
 
 class RunError(RuntimeError):
@@ -197,16 +197,10 @@ def _parser() -> argparse.ArgumentParser:
         description="Run a case of the paper's simulation study (section 4) through the FMUs and write "
                     "CSVs, summary.json and figures.",
         epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run.")
-    parser.add_argument("case", help="case1 | case2 | case3 (cosim/cases/<name>.toml) or a path to a case .toml")
-    parser.add_argument("--controllers", metavar="A,B",
-                        help="comma-separated subset of the case's controllers to run (default: all of them)")
-    parser.add_argument("--out", metavar="DIR", type=Path,
-                        help="output directory (default: results/<case>/ under the current directory); "
-                             "replaced atomically when the run succeeds")
-    parser.add_argument("--no-plots", action="store_true", help="write CSVs and summary.json only, no PNG figures")
-    parser.add_argument("--fault-info", choices=("oracle", "detect"),
-                        help="override the controllers' fault_info parameter: 'oracle' (the controller is told "
-                             "the fault through its fault_rudder_* inputs) or 'detect' (its own detector)")
+    add_run_arguments(parser, out_help="output directory (default: results/<case>/ under the current directory); "
+                                       "replaced atomically when the run succeeds",
+                      fault_info_help="override the controllers' fault_info parameter: 'oracle' (the controller is "
+                                      "told the fault through its fault_rudder_* inputs) or 'detect' (its own detector)")
     parser.add_argument("--coupling", choices=COUPLINGS,
                         help="co-simulation coupling (default: the case's, else jacobi): 'jacobi' steps all FMUs "
                              "on the outputs at t; 'gauss-seidel' steps them in the case's order on the "
@@ -215,6 +209,59 @@ def _parser() -> argparse.ArgumentParser:
                         help="no progress bar, no table, no FMU warnings (FMU errors and the final error are "
                              "still shown)")
     return parser
+
+
+def add_run_arguments(parser: argparse.ArgumentParser, out_help: str, fault_info_help: str) -> None:
+    """The options every case runner shares (this master and ``cosim.libcosim``); --quiet is added last."""
+    parser.add_argument("case", help="case1 | case2 | case3 (cosim/cases/<name>.toml) or a path to a case .toml")
+    parser.add_argument("--controllers", metavar="A,B",
+                        help="comma-separated subset of the case's controllers to run (default: all of them)")
+    parser.add_argument("--out", metavar="DIR", type=Path, help=out_help)
+    parser.add_argument("--no-plots", action="store_true", help="write CSVs and summary.json only, no PNG figures")
+    parser.add_argument("--fault-info", choices=("oracle", "detect"), help=fault_info_help)
+
+
+class CommandError(Exception):
+    """A command-line run that must stop: ``code`` is the exit status, the message its one-line reason."""
+
+    def __init__(self, code: int, message: str):
+        super().__init__(message)
+        self.code = code
+
+
+def select_run(args: argparse.Namespace, default_out: Callable[[Any], Path]):
+    """(case, chosen controllers, output folder, parameter overrides) from the shared options.
+
+    Raises CommandError(2, ...) for a bad case or scenario file, unknown controllers or a bad --out.
+    """
+    try:
+        case = load_case(args.case)
+    except (CaseError, ScenarioError) as exc:
+        raise CommandError(2, str(exc)) from None
+    if args.controllers:
+        chosen = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        unknown = [c for c in chosen if c not in case.controllers]
+        if unknown or not chosen:
+            raise CommandError(2, f"--controllers: unknown controller(s) {unknown} for {case.name}; "
+                                  f"choose from {', '.join(case.controllers)}")
+    else:
+        chosen = list(case.controllers)
+    out_dir = args.out if args.out is not None else default_out(case)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CommandError(2, f"--out: {out_dir} exists and is not a directory")
+    overrides = {"fault_info": args.fault_info} if args.fault_info else {}
+    return case, chosen, out_dir, overrides
+
+
+def build_fmus(case, chosen: Sequence[str]) -> None:
+    """Build the project's FMUs the chosen systems use, when missing or stale; CommandError(1, ...) on failure."""
+    from cosim.build import FMUS, ensure_built
+
+    names = [n for n in case.fmu_names(chosen) if n in FMUS]
+    try:
+        ensure_built(names, quiet=True)
+    except Exception as exc:  # noqa: BLE001 - any build failure ends the run
+        raise CommandError(1, f"could not build the FMUs {names}: {type(exc).__name__}: {exc}") from None
 
 
 class _Console:
@@ -249,32 +296,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0)
 
-    # ---- the case (form), the controllers, the options: exit 2 on any problem
+    # ---- the case (form), the controllers, the options (exit 2), then the FMUs (exit 1)
     try:
-        case = load_case(args.case)
-    except (CaseError, ScenarioError) as exc:
-        return _fail(2, str(exc))
-    if args.controllers:
-        chosen = [c.strip() for c in args.controllers.split(",") if c.strip()]
-        unknown = [c for c in chosen if c not in case.controllers]
-        if unknown or not chosen:
-            return _fail(2, f"--controllers: unknown controller(s) {unknown} for {case.name}; "
-                            f"choose from {', '.join(case.controllers)}")
-    else:
-        chosen = list(case.controllers)
-    out_dir = args.out if args.out is not None else Path("results") / case.name
-    if out_dir.exists() and not out_dir.is_dir():
-        return _fail(2, f"--out: {out_dir} exists and is not a directory")
+        case, chosen, out_dir, overrides = select_run(args, lambda case: Path("results") / case.name)
+        build_fmus(case, chosen)
+    except CommandError as exc:
+        return _fail(exc.code, str(exc))
     coupling = args.coupling or case.coupling
-    overrides = {"fault_info": args.fault_info} if args.fault_info else {}
-
-    # ---- the FMUs: build the project's own when missing or stale
-    from cosim.build import FMUS, ensure_built
-    names = [n for n in case.fmu_names(chosen) if n in FMUS]
-    try:
-        ensure_built(names, quiet=True)
-    except Exception as exc:  # noqa: BLE001 - any build failure ends the run
-        return _fail(1, f"could not build the FMUs {names}: {type(exc).__name__}: {exc}")
 
     # ---- every system checked against its FMUs before anything runs
     try:
