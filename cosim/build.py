@@ -1,105 +1,20 @@
-"""Build the project's FMUs into ``build/`` with pythonfmu: ``python -m cosim.build [--force] [NAME ...]``.
+"""Build the project's FMUs into ``build/``: ``python -m cosim.build [--force] [--no-ssp] [NAME ...]``.
 
 Without NAMEs it also writes, for every case in ``cosim/cases`` and each of its controllers, the
 SSP package ``build/<case>-<controller>.ssp`` and the OSP scenario ``build/<case>-scenario.json``
-(:mod:`cosim.ssp`; rewritten only when their content changes; ``--no-ssp`` skips them).
-
-Each FMU bundles the same project packages (``BUNDLED_PACKAGES``) under the same names, so two
-FMUs loaded into one process share one identical copy (pythonfmu caches modules by name), and
-each FMU's script has a unique module name. A build is skipped when the FMU is newer than every
-source file it bundles; the FMU is written to a temporary file first and moved into place, so an
-interrupted build never leaves a half-written FMU.
+(:mod:`cosim.interop.ssp`; rewritten only when their content changes; ``--no-ssp`` skips them).
+How FMUs are built: :mod:`cosim.fmus.builder`.
 """
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
-from dataclasses import dataclass
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-BUILD_DIR = ROOT / "build"
-BUNDLED_PACKAGES = ("auv_model", "fmu_common", "fmu_plant", "fmu_controller")
-
-
-@dataclass(frozen=True)
-class FmuSpec:
-    name: str
-    script: Path
-
-    @property
-    def path(self) -> Path:
-        return BUILD_DIR / f"{self.name}.fmu"
-
-
-FMUS = {
-    "AUVPlant": FmuSpec("AUVPlant", ROOT / "fmu_plant" / "auv_plant_slave.py"),
-    "FTMPC": FmuSpec("FTMPC", ROOT / "fmu_controller" / "ftmpc_slave.py"),
-    "BFTC": FmuSpec("BFTC", ROOT / "fmu_controller" / "bftc_slave.py"),
-    "Guidance": FmuSpec("Guidance", ROOT / "fmu_controller" / "guidance_slave.py"),
-}
-
-
-def source_files() -> list[Path]:
-    """Every file an FMU bundles (the same set for all FMUs)."""
-    files = []
-    for package in BUNDLED_PACKAGES:
-        files += [f for f in (ROOT / package).rglob("*.py") if "__pycache__" not in f.parts]
-    return sorted(files)
-
-
-def is_stale(spec: FmuSpec) -> bool:
-    """True when the FMU is missing or older than any source it bundles."""
-    if not spec.path.exists():
-        return True
-    built = spec.path.stat().st_mtime
-    return any(f.stat().st_mtime > built for f in source_files())
-
-
-def build_one(spec: FmuSpec) -> Path:
-    """Build one FMU (atomically) and return its path."""
-    import pythonfmu.builder
-    from pythonfmu import FmuBuilder
-
-    if not (Path(pythonfmu.builder.__file__).parent / "resources" / "binaries").is_dir():
-        raise RuntimeError(f"pythonfmu was imported from {Path(pythonfmu.__file__).parent} (an FMU's bundled "
-                           f"copy, without binaries): build in a fresh process (python -m cosim.build)")
-    BUILD_DIR.mkdir(exist_ok=True)
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
-    with tempfile.TemporaryDirectory(dir=BUILD_DIR, prefix=".building-") as tmp:
-        out = Path(tmp) / spec.path.name
-        FmuBuilder.build_FMU(spec.script, dest=out,
-                             project_files=[ROOT / p for p in BUNDLED_PACKAGES],
-                             canGetAndSetFMUstate=True, canSerializeFMUstate=False,
-                             canHandleVariableCommunicationStepSize=True)
-        os.replace(out, spec.path)
-    return spec.path
-
-
-def ensure_built(names=None, force: bool = False, quiet: bool = True) -> dict[str, Path]:
-    """Build the named FMUs (all by default) that are missing or stale; return their paths."""
-    names = list(FMUS) if names is None else list(names)
-    unknown = [n for n in names if n not in FMUS]
-    if unknown:
-        raise ValueError(f"unknown FMU(s) {unknown}; known: {sorted(FMUS)}")
-    paths = {}
-    for name in names:
-        spec = FMUS[name]
-        if force or is_stale(spec):
-            build_one(spec)
-            if not quiet:
-                print(f"built {spec.path.relative_to(ROOT)}")
-        elif not quiet:
-            print(f"up to date {spec.path.relative_to(ROOT)}")
-        paths[name] = spec.path
-    return paths
+from cosim.fmus.builder import FMUS, ensure_built
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.build", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m cosim.build", description="Build the project's FMUs into build/ (and the cases' SSP packages).")
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default: all of {', '.join(FMUS)})")
     parser.add_argument("--force", action="store_true", help="rebuild even when up to date")
     parser.add_argument("--no-ssp", action="store_true",
@@ -111,7 +26,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if not args.names and not args.no_ssp:
-        from cosim.ssp import ensure_ssps
+        from cosim.interop.ssp import ensure_ssps
 
         try:
             ensure_ssps(quiet=False, build=False)

@@ -1,65 +1,10 @@
-"""Print the model parameters and the FTMPC tube of each case as Markdown: ``python -m cosim.describe``.
+"""``python -m cosim.describe``: the command of :mod:`cosim.studies.describe`, where it is documented.
 
-The tables in docs/model.md and docs/ftmpc.md, and docs/bftc.md and docs/guidance.md (the
-modules' docstrings, ``describe bftc`` / ``describe guidance``), are this command's output, so
-they cannot drift from the code.
+Print the model parameters and the FTMPC tube of each case as Markdown: ``python -m cosim.describe``.
 """
-from __future__ import annotations
-
-import argparse
-import math
 import sys
 
-import numpy as np
-
-from auv_model.parameters import AUVParameters
-from fmu_controller.ftmpc import MPCSettings, TubeMPC
-
-CASES = {  # (Tm [N], N, disturbance bound d_bar) of the paper's sections 4.1-4.3
-    "case1": (50.0, 10, (0.5, 0.3, 0.5)),
-    "case2": (70.0, 20, (0.3, 0.3, 0.2)),
-    "case3": (90.0, 30, (0.3, 0.3, 0.2)),
-}
-
-
-def parameter_table() -> str:
-    rows = ["| symbol | value | unit | source | meaning |", "|---|---|---|---|---|"]
-    for p in AUVParameters.describe():
-        rows.append(f"| `{p['name']}` | {p['value']:.6g} | {p['unit']} | {p['source']} | {p['description']} |")
-    return "\n".join(rows)
-
-
-def tube_table() -> str:
-    rows = ["| case | Tm [N] | N | u_op [m/s] | inputs | rho(A+BK) | S_K box (e_psi [deg], v [m/s], r [deg/s]) "
-            "| tightened bounds | eps |", "|---|---|---|---|---|---|---|---|---|"]
-    for case, (Tm, N, d_bar) in CASES.items():
-        law = TubeMPC(MPCSettings(horizon=N, T_m=Tm, d_bar=d_bar))
-        for name, mode in law.modes.items():
-            t = mode.tube
-            labels = ["T1", "T2", "delta_R"][:len(mode.inputs)]
-            bounds = ", ".join(f"{lab} in [{lo:.3f}, {hi:.3f}]" for lab, lo, hi in zip(labels, t.lb, t.ub))
-            box = (math.degrees(t.s_bar[0]), t.s_bar[1], math.degrees(t.s_bar[2]))
-            rho = max(abs(np.linalg.eigvals(t.A_K)))
-            rows.append(f"| {case} | {Tm:g} | {N} | {law.u_op:.3f} | {name}: {', '.join(labels)} | {rho:.4f} | "
-                        f"{box[0]:.2e}, {box[1]:.2e}, {box[2]:.2e} | {bounds} | {t.eps:.3g} |")
-    return "\n".join(rows)
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.describe", description=__doc__.splitlines()[0])
-    parser.add_argument("what", nargs="?", choices=["parameters", "tube", "bftc", "guidance", "all"], default="all")
-    args = parser.parse_args(argv)
-    if args.what in ("bftc", "guidance"):
-        import importlib
-        print(importlib.import_module(f"fmu_controller.{args.what}").__doc__)
-        return 0
-    if args.what in ("parameters", "all"):
-        print(parameter_table())
-    if args.what in ("tube", "all"):
-        print()
-        print(tube_table())
-    return 0
-
+from cosim.studies.describe import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.build import ensure_built
+from cosim.fmus.builder import ensure_built
 
 
 @pytest.fixture(scope="session")

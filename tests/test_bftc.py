@@ -7,8 +7,8 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from auv_model import TABLE1, model
-from cosim.build import ensure_built
-from cosim.fmu_instance import FmuError, FmuInstance
+from cosim.fmus.builder import ensure_built
+from cosim.hosting.instance import FmuError, FmuInstance
 from fmu_controller.bftc import BacksteppingFTC, BFTCGains, allocate, region_gradient
 from fmu_controller.detection import RudderStuckDetector
 from fmu_controller.guidance import HeadingSwitchGuidance

@@ -3,9 +3,11 @@ import math
 
 import pytest
 
-from cosim.case import CaseError, describe, load_case, validate_system
+from cosim.config.case import load_case
+from cosim.config.errors import CaseError, ScenarioError
+from cosim.engine.system import build_system, validate_system
+from cosim.hosting.variables import describe
 from cosim.master import main
-from cosim.scenario import ScenarioError
 from tests.fmus import build_test_fmus
 
 PAPER = {  # section, stop time, Tm, N, psi0, stuck angle [deg], fault time, controllers
@@ -61,21 +63,21 @@ def test_paper_cases_fit_the_real_plant_fmu(name, plant_fmu):
     case = load_case(name)
     plant_vars = describe(plant_fmu)
     for controller in case.controllers:
-        system = validate_system(case.system(controller), {"plant": plant_vars}, partial=True)
+        system = validate_system(build_system(case, controller, validate=False), {"plant": plant_vars}, partial=True)
         assert system.fmu("plant").parameters == case.fmus["plant"]["parameters"]
         assert len(system.scenario.events) == 4
 
 
 @pytest.mark.parametrize("name", sorted(PAPER))
 def test_paper_cases_fit_all_their_fmus(name):
-    from cosim.build import ensure_built
+    from cosim.fmus.builder import ensure_built
     case = load_case(name)
     try:
         ensure_built(case.fmu_names())
     except Exception as exc:  # noqa: BLE001 - the controller FMUs are written elsewhere
         pytest.skip(f"the controller/guidance FMUs cannot be built yet ({type(exc).__name__}: {exc})")
     for controller in case.controllers:
-        system = case.system(controller, {"fault_info": "oracle"})
+        system = build_system(case, controller, {"fault_info": "oracle"}, validate=False)
         validate_system(system, {f.name: describe(f.fmu) for f in system.fmus})
 
 
@@ -149,7 +151,7 @@ def test_malformed_case_is_refused_on_load(tmp_path, test_fmus, edit, fragment, 
 def test_case_that_does_not_fit_its_fmus_is_refused_before_running(tmp_path, test_fmus, edit, fragment, capsys):
     path = write(tmp_path, test_fmus, edit(GOOD))
     case = load_case(path)
-    system = case.system("g")
+    system = build_system(case, "g", validate=False)
     with pytest.raises(CaseError) as err:
         validate_system(system, {f.name: describe(f.fmu) for f in system.fmus})
     assert fragment in str(err.value)

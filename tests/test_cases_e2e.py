@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim import golden
-from cosim.runs import run_case
+from cosim.studies import golden
+from cosim.studies.runs import run_case
 
 pytestmark = pytest.mark.slow
 # one xdist group per case, so that with ``--dist loadgroup`` each case runs once, on one worker

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from cosim.build import ensure_built
-from cosim.fmu_instance import FmuError, FmuInstance
+from cosim.fmus.builder import ensure_built
+from cosim.hosting.instance import FmuError, FmuInstance
 from tests.isolated import run_isolated
 
 EQ38 = {"dist_X_amp": 0.5, "dist_X_omega": 0.25 * math.pi, "dist_Y_amp": 0.3, "dist_Y_omega": 0.2 * math.pi,

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from cosim import master
-from cosim.case import case_path
+from cosim.config.case import case_path
 
 pytestmark = pytest.mark.slow
 

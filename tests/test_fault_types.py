@@ -5,12 +5,13 @@ import numpy as np
 import pytest
 
 from auv_model import TABLE1, model
-from cosim.case import describe, load_case
-from cosim.closed_loop import ActuatorFault, heading_error_deg, run
-from cosim.fmu_instance import FmuError, FmuInstance
-from cosim.master import run_system
-from cosim import metrics
-from cosim.scenario import ScenarioError, coerce_value, parse_scenario
+from cosim.config.case import load_case
+from cosim.config.scenario import parse_scenario
+from cosim.engine.loop import run_system
+from cosim.hosting.instance import FmuError, FmuInstance
+from cosim.hosting.variables import coerce_value, describe
+from cosim.studies import metrics
+from cosim.studies.closed_loop import ActuatorFault, heading_error_deg, run
 from fmu_controller.ftmpc import MPCSettings, TubeMPC
 from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, FaultInfo, Measurement
 from fmu_controller.supervisor import Supervisor
@@ -59,7 +60,7 @@ def test_loss_of_effectiveness_scales_the_saturated_thrust(plant_fmu, thruster, 
 def test_effectiveness_outside_0_1_is_refused_by_scenario_validation_and_by_the_fmu(plant_fmu):
     var = describe(plant_fmu)["T1_effectiveness"]
     assert coerce_value(var, 0.3, "here") == 0.3
-    with pytest.raises(ScenarioError, match=r"outside its declared range \[0.0, 1.0\]"):
+    with pytest.raises(ValueError, match=r"outside its declared range \[0.0, 1.0\]"):
         coerce_value(var, 1.2, "here")
     with FmuInstance(plant_fmu, "plant") as p:
         p.initialize()
@@ -198,12 +199,10 @@ def _case_run(events, controller="ftmpc", stop=3.0, fault_info="oracle"):
     case = load_case("case1")
     scenario = parse_scenario({"defaults": {"action": "override"}, "events": events, "end": stop})
     case = replace(case, scenario=scenario, stop_time=stop)
-    system = case.system(controller, {"fault_info": fault_info})
-    from cosim.build import ensure_built
+    from cosim.engine.system import build_system
+    from cosim.fmus.builder import ensure_built
     ensure_built(["AUVPlant", "FTMPC", "Guidance"])
-    variables = {f.name: describe(f.fmu) for f in system.fmus}
-    from cosim.case import validate_system
-    df = run_system(validate_system(system, variables))
+    df = run_system(build_system(case, controller, {"fault_info": fault_info}))
     return df, metrics.controller_metrics(df, metrics.fault_time(case))
 
 
@@ -240,7 +239,7 @@ def test_master_summary_says_not_controllable_when_nothing_is_left():
 
 
 def test_ftmpc_fmu_state_round_trip_keeps_a_lazily_built_mode():
-    from cosim.build import ensure_built
+    from cosim.fmus.builder import ensure_built
     path = ensure_built(["FTMPC"])["FTMPC"]
     cmd = ["T1", "T2", "T3", "delta_R_cmd", "cost", "status"]
     with FmuInstance(path, "controller") as ctrl:

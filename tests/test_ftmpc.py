@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from auv_model import TABLE1, model
-from cosim.closed_loop import StuckRudder, heading_error_deg, run
+from cosim.studies.closed_loop import StuckRudder, heading_error_deg, run
 from fmu_controller.ftmpc import MPCSettings, TubeMPC
 from fmu_controller.lateral import HEALTHY_INPUTS
 from fmu_controller.signals import STATUS_FALLBACK, FaultInfo, Measurement

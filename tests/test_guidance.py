@@ -5,10 +5,15 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from cosim.build import ensure_built
-from cosim.fmu_instance import FmuError, FmuInstance
-from fmu_controller.guidance import (HeadingGuidance, HeadingSwitchGuidance, LOSGuidance, make_guidance,
-                                     parse_waypoints)
+from cosim.fmus.builder import ensure_built
+from cosim.hosting.instance import FmuError, FmuInstance
+from fmu_controller.guidance import (
+    HeadingGuidance,
+    HeadingSwitchGuidance,
+    LOSGuidance,
+    make_guidance,
+    parse_waypoints,
+)
 
 OUTPUTS = ["psi_ref", "x_ref", "y_ref", "position_error"]
 Z_PATH = "0,0; 0,-50; 40,0; 40,-50"

@@ -12,10 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import BUNDLED_PACKAGES
-from cosim.case import Connection, FmuConfig, System
-from cosim.fmu_instance import FmuError, FmuInstance
-from cosim.master import RunError, run_system
+from cosim.config.case import Connection
+from cosim.engine.loop import RunError, run_system
+from cosim.engine.system import FmuConfig, System
+from cosim.fmus.builder import BUNDLED_PACKAGES
+from cosim.hosting.instance import FmuError, FmuInstance
 from tests.fmus import build_test_fmus
 from tests.isolated import _PRELUDE as _ISOLATION_PRELUDE
 from tests.isolated import run_isolated
@@ -133,7 +134,7 @@ def test_each_instance_keeps_its_own_messages(fmus):
 def test_messages_still_arrive_after_the_newest_instance_is_gone(fmus):
     result = subprocess.run([sys.executable, "-c", f"""
 import gc
-from cosim.fmu_instance import FmuInstance, FmuError
+from cosim.hosting.instance import FmuInstance, FmuError
 first = FmuInstance({str(fmus['Guidance'])!r}, "first")
 newest = FmuInstance({str(fmus['AUVPlant'])!r}, "newest")
 newest.close(); del newest; gc.collect()      # its Python logger (if it had one) is freed now
@@ -278,8 +279,7 @@ def test_master_removes_every_extracted_folder_also_after_a_failed_run(tmp_path,
 
 # ------------------------------------------------------------------ the hosting document
 def test_hosting_doc_embeds_the_current_port_tables(fmus):
-    from cosim import ports
-
+    from cosim.interop import ports
     doc = ROOT / "docs" / "hosting.md"
     assert ports.embedded(doc) == ports.ports_markdown(fmus), \
         "docs/hosting.md is out of date: run python -m cosim.ports --update docs/hosting.md"
@@ -321,9 +321,8 @@ def test_a_host_that_is_not_python_runs_an_ssp_and_exits_cleanly(fmus, tmp_path)
     libcosimpy = pytest.importorskip("libcosimpy")
     import numpy
 
-    from cosim import ssp
-    from cosim.case import describe
-
+    from cosim.hosting.variables import describe
+    from cosim.interop import ssp
     lc = Path(libcosimpy.__file__).parent / "libcosimc"
     exe = tmp_path / "run_ssp"
     subprocess.run(["cc", str(ROOT / "docs" / "examples" / "run_ssp.c"), "-o", str(exe), f"-L{lc}", "-lcosimc",

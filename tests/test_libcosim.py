@@ -11,10 +11,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim import libcosim, ssp
-from cosim.case import describe, load_case, validate_system
+from cosim.config.case import load_case
+from cosim.engine.loop import run_system
+from cosim.engine.system import build_system, validate_system
+from cosim.hosting.variables import describe
+from cosim.interop import libcosim, ssp
 from cosim.master import main as master_main
-from cosim.master import run_system
 from tests.fmus import build_test_fmus
 
 pytest.importorskip("libcosimpy")
@@ -49,7 +51,7 @@ def test_every_ssp_passes_the_ssp_schema_and_fmpy_reads_it(ssps):
             assert components["controller"].source == f"resources/{case.controllers[controller].fmu}.fmu"
             got = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections}
             assert got == {(c.src, c.src_var, c.dst, c.dst_var) for c in case.connections}
-            system = case.system(controller)
+            system = build_system(case, controller, validate=False)
             for name, comp in components.items():
                 values = {p.name: p.value for b in comp.parameterBindings for s in b.parameterValues
                           for p in s.parameters}
@@ -126,7 +128,7 @@ def test_libcosim_loads_every_ssp(ssps):
 
 def test_writing_again_is_a_no_op_and_a_change_rewrites(fmus, tmp_path):
     case = load_case("case1")
-    system = case.system("ftmpc")
+    system = build_system(case, "ftmpc", validate=False)
     first = ssp.write_system(system, case, "ftmpc", tmp_path)
     assert first[2] is True
     stamp = first[0].stat().st_mtime_ns
@@ -213,7 +215,7 @@ def test_libcosim_runner_reports_a_failing_fmu_and_exits_cleanly(tmp_path):
 
 def _both_engines(case_name, controller, stop_time, tmp_path):
     case = load_case(case_name)
-    system = dataclasses.replace(case.system(controller), stop_time=stop_time)
+    system = dataclasses.replace(build_system(case, controller, validate=False), stop_time=stop_time)
     variables = {f.name: describe(f.fmu) for f in system.fmus}
     system = validate_system(system, variables)
     path, scen, _ = ssp.write_system(system, case, controller, tmp_path, variables)

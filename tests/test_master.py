@@ -7,9 +7,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cosim.case import Connection, FmuConfig, System, load_case
-from cosim.master import RunError, main, run_system
-from cosim.scenario import parse_scenario
+from cosim.config.case import Connection, load_case
+from cosim.config.scenario import parse_scenario
+from cosim.engine.loop import RunError, run_system
+from cosim.engine.system import FmuConfig, System, build_system
+from cosim.master import main
 from tests.fmus import build_test_fmus
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -245,7 +247,7 @@ def test_cli_exit_codes_from_a_real_process(tmp_path, test_fmus):
 
 def test_case_system_puts_the_chosen_controller_into_the_controller_instance(tmp_path, test_fmus):
     case = load_case(write_case(tmp_path, test_fmus))
-    system = case.system("bad", {"offset": 1.0})
+    system = build_system(case, "bad", {"offset": 1.0}, validate=False)
     assert system.fmu("controller").fmu == test_fmus["Gain"]
     assert system.fmu("controller").parameters == {"k": 2.0, "fail_at": 0.05, "offset": 1.0}
-    assert case.system("good").fmu("controller").parameters == {"k": 3.0}
+    assert build_system(case, "good", validate=False).fmu("controller").parameters == {"k": 3.0}

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim import metrics, plots
+from cosim.studies import metrics, plots
 
 H = 0.01
 

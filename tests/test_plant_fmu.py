@@ -7,7 +7,7 @@ from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from auv_model import TABLE1, model
-from cosim.fmu_instance import FmuError, FmuInstance
+from cosim.hosting.instance import FmuError, FmuInstance
 from tests.isolated import run_isolated
 
 STATE = ["x", "y", "psi", "u", "v", "r"]

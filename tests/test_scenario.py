@@ -3,9 +3,16 @@ import json
 
 import pytest
 
-from cosim.fmu_instance import FmuInstance
-from cosim.scenario import (Event, Modifiers, ScenarioError, apply_step, load_scenario, parse_scenario,
-                            validate_scenario)
+from cosim.config.errors import ScenarioError
+from cosim.config.scenario import (
+    Event,
+    apply_step,
+    load_scenario,
+    parse_scenario,
+    validate_scenario,
+)
+from cosim.engine.loop import Modifiers
+from cosim.hosting.instance import FmuInstance
 from tests.fmus import build_test_fmus
 
 

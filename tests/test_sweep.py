@@ -6,9 +6,10 @@ import textwrap
 import pandas as pd
 import pytest
 
-from cosim import metrics, sweep
-from cosim.case import describe, validate_system
-from cosim.master import run_system
+from cosim.engine.loop import run_system
+from cosim.engine.system import validate_system
+from cosim.hosting.variables import describe
+from cosim.studies import metrics, sweep
 
 pytestmark = pytest.mark.xdist_group("sweep")   # one local cluster at a time on a 2-core machine
 

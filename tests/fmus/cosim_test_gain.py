@@ -5,7 +5,15 @@ parameters  k (Real, fixed, 2.0), offset (Real, tunable, 0.0), fail_at (Real, fi
             a doStep at t >= fail_at >= 0 is refused with an error message), tag (String, "gain")
 outputs     y = k * u + offset, flag_out = flag, m_out = m, tag_out = tag + "!" (after initialisation)
 """
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import (
+    Boolean,
+    Fmi2Causality,
+    Fmi2Slave,
+    Fmi2Variability,
+    Integer,
+    Real,
+    String,
+)
 from pythonfmu.enums import Fmi2Status
 
 

@@ -11,7 +11,7 @@ Format (see ``cosim/cases/case1.toml``; a new case starts as a copy of one)::
     connections = ["plant.x -> controller.x", ...]   # "from.output -> to.input"
 
     [fmus.plant]                   # one table per instance, in stepping order (Gauss-Seidel)
-    fmu = "AUVPlant"               # a name known to cosim.build, or a path to an .fmu (relative to this file)
+    fmu = "AUVPlant"               # a name known to cosim.fmus.builder, or a path to an .fmu (relative to this file)
     parameters = { x0 = 0.0 }      # parameters only (FMI causality "parameter")
 
     [fmus.controller]              # the instance the compared controllers fill in; no ``fmu`` needed
@@ -33,22 +33,26 @@ from __future__ import annotations
 import math
 import re
 import sys
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Any, Optional
 
-from cosim.scenario import Scenario, ScenarioError, article, coerce_value, load_scenario, validate_scenario
+from cosim import COSIM_DIR
+from cosim.config.errors import CaseError, ScenarioError
+from cosim.config.scenario import Scenario, load_scenario
+from cosim.fmus.builder import FMUS
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["CaseError", "Connection", "FmuConfig", "ControllerConfig", "System", "Case", "load_case",
-           "case_path", "validate_system", "parse_connection", "CASES_DIR", "COUPLINGS", "CONTROLLER_INSTANCE"]
+__all__ = ["Connection", "ControllerConfig", "Case", "load_case", "case_path", "resolve_fmu", "parse_connection",
+           "CASES_DIR", "COUPLINGS", "CONTROLLER_INSTANCE"]
 
-CASES_DIR = Path(__file__).resolve().parent / "cases"
+CASES_DIR = COSIM_DIR / "cases"
 COUPLINGS = ("jacobi", "gauss-seidel")
+"""Co-simulation schemes of the master (see :mod:`cosim.engine.loop`)."""
 CONTROLLER_INSTANCE = "controller"
 _TOP_KEYS = {"description", "paper_section", "stop_time", "step", "scenario", "coupling", "connections",
              "fmus", "controllers", "figures"}
@@ -58,10 +62,6 @@ _CONTROLLER_KEYS = {"fmu", "label", "parameters"}
 FIGURE_KEYS = ("trajectory", "heading", "errors", "efforts", "solve_time")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _CONNECTION = re.compile(r"^\s*([A-Za-z_]\w*)\.(\S+)\s*->\s*([A-Za-z_]\w*)\.(\S+)\s*$")
-
-
-class CaseError(ValueError):
-    """A case file is malformed or does not fit its FMUs."""
 
 
 @dataclass(frozen=True)
@@ -78,15 +78,6 @@ class Connection:
 
 
 @dataclass(frozen=True)
-class FmuConfig:
-    """One FMU instance of a system: its name, the FMU file and its parameter values."""
-
-    name: str
-    fmu: Path
-    parameters: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
 class ControllerConfig:
     """One compared controller: the FMU and parameters put into the ``controller`` instance."""
 
@@ -94,25 +85,6 @@ class ControllerConfig:
     fmu: str
     label: str
     parameters: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class System:
-    """What the master runs: FMU instances (in stepping order), connections, scenario and time grid."""
-
-    name: str
-    fmus: tuple[FmuConfig, ...]
-    connections: tuple[Connection, ...]
-    stop_time: float
-    step: float
-    scenario: Optional[Scenario] = None
-
-    @property
-    def n_steps(self) -> int:
-        return int(round(self.stop_time / self.step))
-
-    def fmu(self, name: str) -> FmuConfig:
-        return next(f for f in self.fmus if f.name == name)
 
 
 @dataclass(frozen=True)
@@ -141,20 +113,6 @@ class Case:
         names += [self.controllers[c].fmu for c in (controllers or self.controllers)]
         return list(dict.fromkeys(names))
 
-    def system(self, controller: str, overrides: Optional[Mapping[str, Any]] = None) -> System:
-        """The system with ``controller`` in the controller instance (``overrides``: its extra parameters)."""
-        ctrl = self.controllers[controller]
-        fmus = []
-        for name, spec in self.fmus.items():
-            params = dict(spec["parameters"])
-            fmu = spec["fmu"]
-            if name == CONTROLLER_INSTANCE:
-                params.update(ctrl.parameters)
-                params.update(overrides or {})
-                fmu = ctrl.fmu
-            fmus.append(FmuConfig(name, resolve_fmu(fmu, self.path), params))
-        return System(controller, tuple(fmus), self.connections, self.stop_time, self.step, self.scenario)
-
 
 # ------------------------------------------------------------------ loading
 def case_path(case: str) -> Path:
@@ -173,8 +131,6 @@ def case_path(case: str) -> Path:
 
 def resolve_fmu(spec: str, case_file: Path) -> Path:
     """A build name (``AUVPlant``) -> ``build/AUVPlant.fmu``; a path is taken relative to the case file."""
-    from cosim.build import FMUS
-
     if spec in FMUS:
         return FMUS[spec].path
     path = Path(spec)
@@ -182,8 +138,6 @@ def resolve_fmu(spec: str, case_file: Path) -> Path:
 
 
 def _check_fmu_spec(spec: Any, case_file: Path, where: str) -> str:
-    from cosim.build import FMUS
-
     if not isinstance(spec, str) or not spec:
         raise CaseError(f"{where}: 'fmu' must be a string")
     if spec in FMUS:
@@ -314,77 +268,3 @@ def load_case(case: str | Path) -> Case:
                 connections, fmus, controllers, {k: str(v) for k, v in figures.items()})
 
 
-# ------------------------------------------------------------------ validation against the FMUs
-def describe(fmu: Path) -> dict[str, Any]:
-    """{variable name: fmpy ModelVariable} of an FMU file, without instantiating it."""
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu), validate=False)
-    return {v.name: v for v in md.modelVariables}
-
-
-def validate_system(system: System, variables: Mapping[str, Mapping[str, Any]],
-                    where: str = "", partial: bool = False) -> System:
-    """Check parameters, connections and scenario against the FMUs' variables.
-
-    Parameters
-    ----------
-    variables : {instance: {variable name: fmpy ModelVariable}}
-    partial : instances missing from ``variables`` are skipped (their FMUs are not at hand).
-
-    Returns the system with parameter values converted to the variables' types and a validated scenario.
-    Raises :class:`CaseError` (or :class:`ScenarioError` for the scenario) saying what is wrong.
-    """
-    where = where or system.name
-    missing = [f.name for f in system.fmus if f.name not in variables]
-    if missing and not partial:
-        raise CaseError(f"{where}: no variables known for instance(s) {missing}")
-    fmus = []
-    for f in system.fmus:
-        if f.name not in variables:
-            fmus.append(f)
-            continue
-        model_vars = variables[f.name]
-        params = {}
-        for key, value in f.parameters.items():
-            at = f"{where}: {f.name} ({f.fmu.name}) parameter {key}"
-            if key not in model_vars:
-                known = sorted(n for n, v in model_vars.items() if v.causality == "parameter")
-                raise CaseError(f"{at}: no such variable; its parameters are: {', '.join(known)}")
-            var = model_vars[key]
-            if var.causality != "parameter":
-                raise CaseError(f"{at}: is {article(var.causality)}, not a parameter (connect an input, or set it "
-                                f"in the scenario)")
-            try:
-                params[key] = coerce_value(var, value, at)
-            except ScenarioError as exc:
-                raise CaseError(str(exc)) from None
-        fmus.append(replace(f, parameters=params))
-    seen: dict[tuple[str, str], Connection] = {}
-    for c in system.connections:
-        at = f"{where}: connection {str(c)!r}"
-        ends = {}
-        for inst, var, causality in ((c.src, c.src_var, "output"), (c.dst, c.dst_var, "input")):
-            if inst not in variables:
-                if partial:
-                    continue
-                raise CaseError(f"{at}: unknown instance {inst!r}")
-            model_vars = variables[inst]
-            if var not in model_vars:
-                known = sorted(n for n, v in model_vars.items() if v.causality == causality)
-                raise CaseError(f"{at}: {inst} has no variable {var!r}; its {causality}s are: {', '.join(known)}")
-            if model_vars[var].causality != causality:
-                raise CaseError(f"{at}: {inst}.{var} is {article(model_vars[var].causality)}, "
-                                f"not {article(causality)}")
-            ends[causality] = model_vars[var]
-        if len(ends) == 2 and ends["output"].type != ends["input"].type:
-            raise CaseError(f"{at}: types differ ({ends['output'].type} -> {ends['input'].type})")
-        key = (c.dst, c.dst_var)
-        if key in seen:
-            raise CaseError(f"{at}: {c.dst}.{c.dst_var} is already connected by {str(seen[key])!r}")
-        seen[key] = c
-    scenario = system.scenario
-    if scenario is not None:
-        skip = tuple(f.name for f in system.fmus if f.name not in variables)
-        scenario = validate_scenario(scenario, variables, system.stop_time, system.step, skip_models=skip)
-    return replace(system, fmus=tuple(fmus), scenario=scenario)

@@ -1,4 +1,4 @@
-"""Figures of a sweep (:mod:`cosim.sweep`): heat maps of recovery time and max heading error over
+"""Figures of a sweep (:mod:`cosim.studies.sweep`): heat maps of recovery time and max heading error over
 (fault parameter, fault time) per controller, and the fraction of recovered runs per controller.
 
 * ``heatmap_recovery_time_<fault_type>.png`` and ``heatmap_max_heading_error_<fault_type>.png``:

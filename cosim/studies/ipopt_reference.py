@@ -11,9 +11,15 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from fmu_controller.ftmpc import MPCSettings, TubeMPC
-from fmu_controller.signals import STATUS_FALLBACK, STATUS_SOLVED, Command, FaultInfo, Measurement
 from auv_model import model
+from fmu_controller.ftmpc import MPCSettings, TubeMPC
+from fmu_controller.signals import (
+    STATUS_FALLBACK,
+    STATUS_SOLVED,
+    Command,
+    FaultInfo,
+    Measurement,
+)
 
 
 class IpoptTubeMPC(TubeMPC):

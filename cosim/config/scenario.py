@@ -29,12 +29,15 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-__all__ = ["ScenarioError", "Event", "Scenario", "load_scenario", "validate_scenario", "apply_step",
-           "coerce_value", "Modifiers", "article", "EVENT_TIME_TOLERANCE"]
+from cosim.config.errors import ScenarioError
+from cosim.hosting.variables import article, coerce_value, is_number
+
+__all__ = ["ScenarioError", "Event", "Scenario", "load_scenario", "parse_scenario", "validate_scenario", "apply_step",
+           "EVENT_TIME_TOLERANCE"]
 
 EVENT_TIME_TOLERANCE = 1e-9
 ACTIONS = ("override", "bias", "reset")
@@ -42,10 +45,6 @@ _TOP_KEYS = ("description", "defaults", "events", "end")
 _DEFAULT_KEYS = ("model", "variable", "action")
 _EVENT_KEYS = ("time", "model", "variable", "action", "value")
 SETTABLE = ("input", "parameter")
-
-
-class ScenarioError(ValueError):
-    """A scenario file is malformed or does not fit the system it is run with."""
 
 
 @dataclass(frozen=True)
@@ -86,15 +85,6 @@ def _same(a: Any, b: Any) -> bool:
     return a == b
 
 
-def article(word: str) -> str:
-    """``"an output"``, ``"a parameter"``."""
-    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
-
-
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def load_scenario(path: Path | str) -> Scenario:
     """Read and check the form of a scenario file; raise :class:`ScenarioError` saying what is wrong."""
     path = Path(path)
@@ -126,7 +116,7 @@ def parse_scenario(data: Any, path: Optional[Path] = None) -> Scenario:
     if unknown:
         raise ScenarioError(f"{where}: defaults: unknown key(s) {unknown}; allowed: {', '.join(_DEFAULT_KEYS)}")
     end = data.get("end")
-    if end is not None and (not _number(end) or not math.isfinite(end) or end < 0):
+    if end is not None and (not is_number(end) or not math.isfinite(end) or end < 0):
         raise ScenarioError(f"{where}: 'end' = {end!r} must be a finite number of seconds >= 0")
     raw_events = data.get("events")
     if not isinstance(raw_events, list):
@@ -140,7 +130,7 @@ def parse_scenario(data: Any, path: Optional[Path] = None) -> Scenario:
         if unknown:
             raise ScenarioError(f"{at}: unknown key(s) {unknown}; allowed: {', '.join(_EVENT_KEYS)}")
         time = raw.get("time")
-        if not _number(time) or not math.isfinite(time) or time < 0:
+        if not is_number(time) or not math.isfinite(time) or time < 0:
             raise ScenarioError(f"{at}: 'time' = {time!r} must be a finite number of seconds >= 0")
         fields_ = {}
         for key in _DEFAULT_KEYS:
@@ -173,37 +163,6 @@ def apply_step(time: float, h: float) -> int:
     while n * h < target:
         n += 1
     return n
-
-
-# ------------------------------------------------------------------ values
-def coerce_value(var, value: Any, where: str) -> Any:
-    """``value`` as the Python type of fmpy ModelVariable ``var``; refuse a wrong type or a value outside min/max."""
-    kind = var.type
-    if kind == "Real":
-        if not _number(value) or not math.isfinite(value):
-            raise ScenarioError(f"{where}: {var.name} is Real; {value!r} is not a finite number")
-        value = float(value)
-    elif kind in ("Integer", "Enumeration"):
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise ScenarioError(f"{where}: {var.name} is {kind}; {value!r} is not an integer")
-    elif kind == "Boolean":
-        if isinstance(value, str) and value.lower() in ("true", "false"):
-            value = value.lower() == "true"
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{where}: {var.name} is Boolean; {value!r} is not true or false")
-    elif kind == "String":
-        if not isinstance(value, str):
-            raise ScenarioError(f"{where}: {var.name} is String; {value!r} is not a string")
-    else:
-        raise ScenarioError(f"{where}: {var.name} has type {kind}, which cannot be set")
-    if kind in ("Real", "Integer", "Enumeration"):
-        lo = None if var.min is None else float(var.min)
-        hi = None if var.max is None else float(var.max)
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise ScenarioError(f"{where}: {var.name} = {value!r} is outside its declared range "
-                                f"[{'-inf' if lo is None else var.min}, {'inf' if hi is None else var.max}]"
-                                f"{' ' + var.unit if getattr(var, 'unit', None) else ''}")
-    return value
 
 
 def validate_scenario(scenario: Scenario, variables: Mapping[str, Mapping[str, Any]],
@@ -248,34 +207,14 @@ def validate_scenario(scenario: Scenario, variables: Mapping[str, Mapping[str, A
             raise ScenarioError(f"{at}: 'bias' applies to Real and Integer variables; "
                                 f"{e.model}.{e.variable} is {var.type} (use override)")
         if e.action == "override":
-            value = coerce_value(var, value, at)
+            try:
+                value = coerce_value(var, value, at)
+            except ValueError as exc:
+                raise ScenarioError(str(exc)) from None
         elif e.action == "bias":
             if var.type == "Integer" and (not isinstance(value, int) or isinstance(value, bool)):
                 raise ScenarioError(f"{at}: the bias of Integer {e.variable} must be an integer, not {value!r}")
-            if not _number(value) or not math.isfinite(value):
+            if not is_number(value) or not math.isfinite(value):
                 raise ScenarioError(f"{at}: the bias {value!r} is not a finite number")
         checked.append(Event(e.index, e.time, e.model, e.variable, e.action, value))
     return Scenario(scenario.path, scenario.description, tuple(checked), scenario.end)
-
-
-# ------------------------------------------------------------------ run time
-@dataclass
-class Modifiers:
-    """The overrides and biases in force, keyed by (model, variable)."""
-
-    active: dict[tuple[str, str], tuple[str, Any]] = field(default_factory=dict)
-
-    def apply(self, event: Event) -> None:
-        key = (event.model, event.variable)
-        if event.action == "reset":
-            self.active.pop(key, None)
-        else:
-            self.active[key] = (event.action, event.value)
-
-    def value(self, model: str, variable: str, base: Any) -> Any:
-        """``base`` (connection or set value) as modified by the override or bias in force."""
-        modifier = self.active.get((model, variable))
-        if modifier is None:
-            return base
-        action, value = modifier
-        return value if action == "override" else base + value

@@ -1,6 +1,6 @@
 """SSP packages and OSP scenario files generated from the case files: ``python -m cosim.ssp [CASE ...]``.
 
-From the same case file the master reads (:mod:`cosim.case`), for each of its controllers:
+From the same case file the master reads (:mod:`cosim.config.case`), for each of its controllers:
 
 * ``build/<case>-<controller>.ssp``, an SSP 1.0 package: a zip with ``SystemStructure.ssd`` and
   the FMUs under ``resources/``. The SSD declares one component per instance of the case (the
@@ -48,9 +48,13 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 from xml.etree import ElementTree as ET
 
-from cosim.build import BUILD_DIR
-from cosim.case import CASES_DIR, Case, CaseError, System, describe, load_case, validate_system
-from cosim.scenario import Modifiers, ScenarioError, apply_step
+from cosim.config.case import CASES_DIR, Case, load_case
+from cosim.config.errors import CaseError, ScenarioError
+from cosim.config.scenario import apply_step
+from cosim.engine.loop import Modifiers
+from cosim.engine.system import System, build_system
+from cosim.fmus.builder import BUILD_DIR
+from cosim.hosting.variables import describe, start_value
 
 __all__ = ["NS", "ssp_path", "scenario_path", "ssd_xml", "scenario_json", "write_system", "write_case",
            "ensure_ssps", "validate_ssd", "main"]
@@ -116,15 +120,9 @@ def _t0_parameter_values(system: System, variables: Mapping[str, Mapping[str, An
         params = system.fmu(model).parameters
         for name in names:
             var = variables[model][name]
-            base = params.get(name, _start(var))
+            base = params.get(name, start_value(var))
             out.setdefault(model, {})[name] = modifiers.value(model, name, base)
     return out
-
-
-def _start(var) -> Any:
-    from cosim.master import _start_value
-
-    return _start_value(var)
 
 
 def _folded(event, system: System, variables) -> bool:
@@ -134,7 +132,7 @@ def _folded(event, system: System, variables) -> bool:
 # ------------------------------------------------------------------ the SSD
 def ssd_xml(system: System, variables: Mapping[str, Mapping[str, Any]], name: str, description: str = "",
             units: Optional[Mapping[str, Mapping[str, Any]]] = None) -> bytes:
-    """The ``SystemStructure.ssd`` of ``system`` (validated by :func:`cosim.case.validate_system`).
+    """The ``SystemStructure.ssd`` of ``system`` (validated by :func:`cosim.engine.system.validate_system`).
 
     Parameters
     ----------
@@ -316,11 +314,14 @@ def _units_of(fmus: Sequence[Path]) -> dict[str, dict[str, Any]]:
 
 
 def write_system(system: System, case: Case, controller: str, out_dir: Path = BUILD_DIR,
-                 variables: Optional[Mapping[str, Mapping[str, Any]]] = None) -> tuple[Path, Path, bool]:
-    """Write the SSP and the scenario file of one system; return (ssp, scenario, whether anything changed)."""
-    if variables is None:
-        variables = {f.name: describe(f.fmu) for f in system.fmus}
-    system = validate_system(system, variables, where=f"{case.path.name} [controllers.{controller}]")
+                 described: Optional[dict[Path, dict[str, Any]]] = None) -> tuple[Path, Path, bool]:
+    """Write the SSP and the scenario file of one system; return (ssp, scenario, whether anything changed).
+
+    ``system``: made (and validated) by :func:`cosim.engine.system.build_system`; ``described``: its
+    cache of the FMUs' variables, if at hand.
+    """
+    described = {} if described is None else described
+    variables = {f.name: described[f.fmu] if f.fmu in described else describe(f.fmu) for f in system.fmus}
     name = f"{case.name}-{controller}"
     label = case.controllers[controller].label if controller in case.controllers else controller
     fmu_files = list(dict.fromkeys(f.fmu for f in system.fmus))
@@ -350,15 +351,13 @@ def write_case(case: Case | str | Path, controllers: Optional[Sequence[str]] = N
         case = load_case(case)
     chosen = list(controllers) if controllers else list(case.controllers)
     if build:
-        from cosim.build import FMUS, ensure_built
-
+        from cosim.fmus.builder import FMUS, ensure_built
         ensure_built([n for n in case.fmu_names(chosen) if n in FMUS], quiet=True)
     described: dict[Path, dict] = {}
     out = {}
     for c in chosen:
-        system = case.system(c, overrides)
-        variables = {f.name: described.setdefault(f.fmu, describe(f.fmu)) for f in system.fmus}
-        ssp, scen, changed = write_system(system, case, c, out_dir, variables)
+        system = build_system(case, c, overrides, described=described)
+        ssp, scen, changed = write_system(system, case, c, out_dir, described)
         if not quiet:
             print(f"{'wrote' if changed else 'up to date'} {_show(ssp)} ({_show(scen)})")
         out[c] = (ssp, scen)
@@ -382,8 +381,8 @@ def ensure_ssps(cases: Optional[Sequence[str]] = None, out_dir: Path = BUILD_DIR
 # ------------------------------------------------------------------ checking
 def validate_ssd(ssp: Path | str) -> list[str]:
     """Schema errors of the package's SystemStructure.ssd against FMPy's copy of the SSP 1.0 XSD ([] if valid)."""
-    from lxml import etree
     import fmpy.ssp
+    from lxml import etree
 
     schema_file = Path(fmpy.ssp.__file__).parent / "schema" / "SystemStructureDescription.xsd"
     schema = etree.XMLSchema(file=str(schema_file))

@@ -46,8 +46,7 @@ def ports_markdown(fmus: Optional[dict[str, Path]] = None) -> str:
     from fmpy import read_model_description
 
     if fmus is None:
-        from cosim.build import ensure_built
-
+        from cosim.fmus.builder import ensure_built
         fmus = ensure_built()
     out: list[str] = []
     units: dict[str, dict] = {}

@@ -40,8 +40,7 @@ def ssa(angle):
 
 def fault_time(case) -> Optional[float]:
     """Communication time at which the case's scenario first injects a plant fault (see the module doc)."""
-    from cosim.scenario import apply_step
-
+    from cosim.config.scenario import apply_step
     if case.scenario is None:
         return None
     times = [case.scenario.first_time("plant", v, True) for v in ("rudder_stuck", "rudder_stuck_at_current")]

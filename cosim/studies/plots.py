@@ -114,7 +114,7 @@ def make_figures(results: Mapping[str, "object"], out_dir: Path, fault_time: Opt
         save(fig, "heading.png")
 
     if _has(results, "guidance.position_error") or _has(results, "plant.psi", "guidance.psi_ref"):
-        from cosim.metrics import ssa
+        from cosim.studies.metrics import ssa
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True)
         for name, df in results.items():
             if "guidance.position_error" in df.columns:

@@ -1,0 +1,1 @@
+"""The command line the case runners share, and results written atomically."""

@@ -1,0 +1,96 @@
+"""The command line the case runners share (``python -m cosim.master``, ``python -m cosim.libcosim``).
+
+Options, the case and controller selection, the FMU build, one-line errors with an exit status,
+and FMU log messages printed without breaking a progress bar.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from cosim.config.case import load_case
+from cosim.config.errors import ConfigError
+from cosim.hosting.instance import LogMessage
+
+__all__ = ["add_run_arguments", "CommandError", "select_run", "build_fmus", "Console", "fail"]
+
+
+def add_run_arguments(parser: argparse.ArgumentParser, out_help: str, fault_info_help: str) -> None:
+    """The options every case runner shares (``python -m cosim.master`` and ``python -m cosim.libcosim``); --quiet is added last."""
+    parser.add_argument("case", help="case1 | case2 | case3 (cosim/cases/<name>.toml) or a path to a case .toml")
+    parser.add_argument("--controllers", metavar="A,B",
+                        help="comma-separated subset of the case's controllers to run (default: all of them)")
+    parser.add_argument("--out", metavar="DIR", type=Path, help=out_help)
+    parser.add_argument("--no-plots", action="store_true", help="write CSVs and summary.json only, no PNG figures")
+    parser.add_argument("--fault-info", choices=("oracle", "detect"), help=fault_info_help)
+
+
+class CommandError(Exception):
+    """A command-line run that must stop: ``code`` is the exit status, the message its one-line reason."""
+
+    def __init__(self, code: int, message: str):
+        super().__init__(message)
+        self.code = code
+
+
+def select_run(args: argparse.Namespace, default_out: Callable[[Any], Path]):
+    """(case, chosen controllers, output folder, parameter overrides) from the shared options.
+
+    Raises CommandError(2, ...) for a bad case or scenario file, unknown controllers or a bad --out.
+    """
+    try:
+        case = load_case(args.case)
+    except ConfigError as exc:
+        raise CommandError(2, str(exc)) from None
+    if args.controllers:
+        chosen = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        unknown = [c for c in chosen if c not in case.controllers]
+        if unknown or not chosen:
+            raise CommandError(2, f"--controllers: unknown controller(s) {unknown} for {case.name}; "
+                                  f"choose from {', '.join(case.controllers)}")
+    else:
+        chosen = list(case.controllers)
+    out_dir = args.out if args.out is not None else default_out(case)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CommandError(2, f"--out: {out_dir} exists and is not a directory")
+    overrides = {"fault_info": args.fault_info} if args.fault_info else {}
+    return case, chosen, out_dir, overrides
+
+
+def build_fmus(case, chosen: Sequence[str]) -> None:
+    """Build the project's FMUs the chosen systems use, when missing or stale; CommandError(1, ...) on failure."""
+    from cosim.fmus.builder import FMUS, ensure_built
+
+    names = [n for n in case.fmu_names(chosen) if n in FMUS]
+    try:
+        ensure_built(names, quiet=True)
+    except Exception as exc:  # noqa: BLE001 - any build failure ends the run
+        raise CommandError(1, f"could not build the FMUs {names}: {type(exc).__name__}: {exc}") from None
+
+
+class Console:
+    """Prints to stderr without breaking a tqdm bar."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.bar = None
+
+    def write(self, text: str) -> None:
+        if self.bar is not None:
+            from tqdm import tqdm
+            tqdm.write(text, file=sys.stderr)
+        else:
+            print(text, file=sys.stderr)
+
+    def log(self, msg: LogMessage) -> None:
+        if msg.status in ("ERROR", "FATAL", "DISCARD") or (msg.status == "WARNING" and not self.quiet):
+            self.write(f"[{msg.instance}] FMU {msg.status}: {msg.message.rstrip()}")
+
+
+def fail(code: int, message: str) -> int:
+    print(f"error: {' '.join(message.split())}", file=sys.stderr)
+    return code
+
+

@@ -1,0 +1,69 @@
+"""Run the chosen controllers of a case and write their results atomically (CSV, summary.json, figures)."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+from cosim.cli.atomic import atomic_directory
+from cosim.cli.options import fail
+from cosim.engine.loop import RunError
+
+__all__ = ["write_runs"]
+
+
+def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, out_dir: Path, *, coupling: str,
+               fault_info: Optional[str], plots: bool, quiet: bool, engine: Optional[str] = None,
+               failures: tuple = (RunError,)) -> int:
+    """Run each chosen controller with ``run_one(controller, progress_bar_or_None) -> DataFrame`` and
+    write, atomically, its CSV, ``summary.json`` and the figures into ``out_dir``; print the table.
+
+    Shared by ``python -m cosim.master`` and ``python -m cosim.libcosim``. Returns the exit status: 0, 1 on a failed run
+    (an exception in ``failures``, or any other error, reported in one line), 130 on Ctrl-C.
+    """
+    from cosim.studies import metrics
+
+    show_bar = sys.stderr.isatty() and not quiet
+    fault_time = metrics.fault_time(case)
+    labels = {c: case.controllers[c].label for c in chosen}
+    suffix = f" ({engine})" if engine else ""
+    current = None
+    try:
+        with atomic_directory(out_dir) as tmp:
+            results = {}
+            for c in chosen:
+                current = c
+                bar = None
+                if show_bar:
+                    from tqdm import tqdm
+                    bar = tqdm(total=systems[c].n_steps, desc=f"{case.name} {c}{suffix}", unit="step",
+                               file=sys.stderr, leave=False)
+                try:
+                    df = run_one(c, bar)
+                finally:
+                    if bar is not None:
+                        bar.close()
+                df.to_csv(tmp / f"{c}.csv", index=False)
+                results[c] = df
+            current = None
+            summary = metrics.summarize(case, results, fault_time, coupling=coupling,
+                                        fault_info=fault_info, labels=labels)
+            if engine:
+                summary["engine"] = engine
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+            if plots:
+                from cosim.studies import plots as figures
+                figures.make_figures(results, tmp, fault_time=fault_time, labels=labels,
+                                     figures=case.figures, title=f"{case.name}{suffix}: {case.description}")
+    except failures as exc:
+        return fail(1, f"{case.name} [{current}]: {exc}; no results written")
+    except KeyboardInterrupt:
+        return fail(130, "interrupted; no results written")
+    except Exception as exc:  # noqa: BLE001 - e.g. disk full: one line, exit 1
+        where = f" [{current}]" if current else ""
+        return fail(1, f"{case.name}{where}: {type(exc).__name__}: {exc}; no results written")
+    if not quiet:
+        print(metrics.format_table(summary))
+        print(f"results in {out_dir}/", file=sys.stderr)
+    return 0

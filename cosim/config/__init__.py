@@ -1,0 +1,1 @@
+"""The files a user writes, read and checked: faults, scenarios, cases and sweep specs."""

@@ -1,0 +1,200 @@
+"""The fixed-step co-simulation master loop: :func:`run_system` steps a :class:`~cosim.engine.system.System`.
+
+Algorithm, on fmpy's FMU2Slave through :class:`cosim.hosting.instance.FmuInstance`:
+
+1. instantiate every FMU (logging on); check parameters, connections and scenario against
+   the model descriptions;
+2. FMI 2.0 start-up: setupExperiment for all; parameters (and scenario events due at t = 0 on
+   parameters); enterInitializationMode for all; inputs from the connections of the initial
+   outputs (with the modifiers due at t = 0); exitInitializationMode for all;
+3. for n = 0 .. N-1 with t = n*h (an integer step counter, never t += h): apply the scenario
+   events due at n (see :mod:`cosim.config.scenario`), then
+
+   * ``jacobi`` (default, as OSP libcosim's fixed-step algorithm): read every output at t,
+     set every input from its connection (plus any override or bias), then step every FMU
+     from t to t + h. A signal crosses one connection per step: an FMU sees at t the others'
+     outputs at t, so a command computed in the step t -> t + h reaches its consumer at t + h;
+   * ``gauss-seidel``: the FMUs are stepped one after another in the case's order (plant
+     first), each with its inputs set from the freshest outputs (those of FMUs already
+     stepped to t + h, the others' at t). The controller then plans from the plant's state at
+     t + h, so :func:`~cosim.engine.system.build_system` sets its ``delay_compensation`` parameter
+     to false (when it has one):
+     both schemes then apply each command over the same interval and agree up to the
+     controller's one-step prediction error;
+
+4. record every output at t + h.
+
+A failed FMU call stops the run with a :class:`RunError` naming the instance, the time and the
+FMU's own message; FMU log messages go to ``on_log`` as they arrive; the FMUs are freed and
+their extracted folders removed whatever happens.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+from cosim.config.case import COUPLINGS
+from cosim.config.scenario import Event, apply_step
+from cosim.engine.system import System, validate_system
+from cosim.hosting.instance import FmuError, FmuInstance, LogMessage
+from cosim.hosting.variables import start_value
+
+__all__ = ["RunError", "Modifiers", "run_system"]
+
+
+class RunError(RuntimeError):
+    """A co-simulation run failed (an FMU call returned an error)."""
+
+
+@dataclass
+class Modifiers:
+    """The overrides and biases in force, keyed by (model, variable)."""
+
+    active: dict[tuple[str, str], tuple[str, Any]] = field(default_factory=dict)
+
+    def apply(self, event: Event) -> None:
+        key = (event.model, event.variable)
+        if event.action == "reset":
+            self.active.pop(key, None)
+        else:
+            self.active[key] = (event.action, event.value)
+
+    def value(self, model: str, variable: str, base: Any) -> Any:
+        """``base`` (connection or set value) as modified by the override or bias in force."""
+        modifier = self.active.get((model, variable))
+        if modifier is None:
+            return base
+        action, value = modifier
+        return value if action == "override" else base + value
+
+
+def run_system(system: System, coupling: Optional[str] = None,
+               on_log: Optional[Callable[[LogMessage], None]] = None,
+               progress: Optional[Callable[[int], None]] = None):
+    """Run ``system`` from 0 to ``system.stop_time``; return a pandas DataFrame of every output.
+
+    Parameters
+    ----------
+    coupling : "jacobi" | "gauss-seidel"; the system's own (``system.coupling``) by default. The
+        controllers' delay compensation is set for ``system.coupling`` (:func:`build_system`).
+    on_log : called with each log message of each FMU as it arrives.
+    progress : called with the number of steps done since the last call.
+
+    Returns
+    -------
+    DataFrame with columns ``time`` and ``<instance>.<variable>`` (every output), N + 1 rows.
+    """
+    import pandas as pd
+
+    coupling = coupling or system.coupling
+    if coupling not in COUPLINGS:
+        raise ValueError(f"coupling {coupling!r} is not one of {', '.join(COUPLINGS)}")
+    h, n_steps = system.step, system.n_steps
+    instances: dict[str, FmuInstance] = {}
+    where = {"instance": None, "t": 0.0}
+    try:
+        for f in system.fmus:
+            where["instance"] = f.name
+            instances[f.name] = FmuInstance(f.fmu, f.name, on_log=on_log)
+        system = validate_system(system, {n: i.variables for n, i in instances.items()})
+        order = [f.name for f in system.fmus]
+        out_names = {n: instances[n].names("output") for n in order}
+        connected = {n: [] for n in order}
+        for c in system.connections:
+            connected[c.dst].append((c.dst_var, c.src, c.src_var))
+        events = sorted(system.scenario.events if system.scenario else (),
+                        key=lambda e: (apply_step(e.time, h), e.index))
+        # variables a scenario drives that no connection does: set from their base value each step
+        base: dict[str, dict[str, Any]] = {n: {} for n in order}
+        init_only: dict[str, set[str]] = {n: set() for n in order}
+        for e in events:
+            if any(e.variable == dst for dst, _, _ in connected[e.model]):
+                continue
+            var = instances[e.model].variables[e.variable]
+            params = system.fmu(e.model).parameters
+            base[e.model][e.variable] = params.get(e.variable, start_value(var))
+            if var.causality == "parameter" and var.variability != "tunable":
+                init_only[e.model].add(e.variable)
+        modifiers = Modifiers()
+        outputs: dict[str, dict[str, Any]] = {}
+
+        def inputs_of(name: str) -> dict[str, Any]:
+            values = {dst: modifiers.value(name, dst, outputs[src][src_var]) for dst, src, src_var in connected[name]}
+            for var, value in base[name].items():
+                if var not in init_only[name]:
+                    values[var] = modifiers.value(name, var, value)
+            return values
+
+        def read(name: str) -> None:
+            where["instance"] = name
+            outputs[name] = instances[name].get(out_names[name])
+
+        columns = ["time"] + [f"{n}.{v}" for n in order for v in out_names[n]]
+        rows: list[list[Any]] = []
+
+        def record(t: float) -> None:
+            rows.append([t] + [outputs[n][v] for n in order for v in out_names[n]])
+
+        # ---- initialisation (FMI 2.0 order), with the events due at n = 0 already in force
+        k = 0
+        while k < len(events) and apply_step(events[k].time, h) == 0:
+            modifiers.apply(events[k])
+            k += 1
+        for name in order:
+            where["instance"] = name
+            instances[name].setup_experiment(0.0, system.stop_time)
+            params = dict(system.fmu(name).parameters)
+            params.update({v: modifiers.value(name, v, base[name][v]) for v in init_only[name]})
+            instances[name].set(params)
+        for name in order:
+            where["instance"] = name
+            instances[name].enter_initialization()
+        for name in order:
+            read(name)
+        for name in order:
+            where["instance"] = name
+            instances[name].set(inputs_of(name))
+        for name in order:
+            where["instance"] = name
+            instances[name].exit_initialization()
+        for name in order:
+            read(name)
+        record(0.0)
+
+        # ---- stepping
+        for n in range(n_steps):
+            t = n * h
+            where["t"] = t
+            while k < len(events) and apply_step(events[k].time, h) <= n:
+                modifiers.apply(events[k])
+                k += 1
+            if coupling == "jacobi":
+                values = {name: inputs_of(name) for name in order}
+                for name in order:
+                    where["instance"] = name
+                    instances[name].set(values[name])
+                for name in order:
+                    where["instance"] = name
+                    instances[name].do_step(t, h)
+                for name in order:
+                    read(name)
+            else:
+                for name in order:
+                    where["instance"] = name
+                    instances[name].set(inputs_of(name))
+                    instances[name].do_step(t, h)
+                    read(name)
+            record((n + 1) * h)
+            if progress is not None:
+                progress(1)
+        return pd.DataFrame(rows, columns=columns)
+    except FmuError as exc:
+        message = str(exc)
+        if "at t =" not in message:
+            message += f" (at t = {where['t']:.6g} s)"
+        raise RunError(message) from None
+    finally:
+        for inst in instances.values():
+            inst.close()
+
+

@@ -1,0 +1,1 @@
+"""The project's FMUs: the registry of names and files, and building them with pythonfmu."""

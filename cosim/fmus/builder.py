@@ -1,0 +1,94 @@
+"""The project's FMUs: where they land (``build/``) and how they are built with pythonfmu.
+
+Each FMU bundles the same project packages (``BUNDLED_PACKAGES``) under the same names, so two
+FMUs loaded into one process share one identical copy (pythonfmu caches modules by name), and
+each FMU's script has a unique module name. A build is skipped when the FMU is newer than every
+source file it bundles; the FMU is written to a temporary file first and moved into place, so an
+interrupted build never leaves a half-written FMU.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from cosim import ROOT
+
+BUILD_DIR = ROOT / "build"
+BUNDLED_PACKAGES = ("auv_model", "fmu_common", "fmu_plant", "fmu_controller")
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    name: str
+    script: Path
+
+    @property
+    def path(self) -> Path:
+        return BUILD_DIR / f"{self.name}.fmu"
+
+
+FMUS = {
+    "AUVPlant": FmuSpec("AUVPlant", ROOT / "fmu_plant" / "auv_plant_slave.py"),
+    "FTMPC": FmuSpec("FTMPC", ROOT / "fmu_controller" / "ftmpc_slave.py"),
+    "BFTC": FmuSpec("BFTC", ROOT / "fmu_controller" / "bftc_slave.py"),
+    "Guidance": FmuSpec("Guidance", ROOT / "fmu_controller" / "guidance_slave.py"),
+}
+
+
+def source_files() -> list[Path]:
+    """Every file an FMU bundles (the same set for all FMUs)."""
+    files = []
+    for package in BUNDLED_PACKAGES:
+        files += [f for f in (ROOT / package).rglob("*.py") if "__pycache__" not in f.parts]
+    return sorted(files)
+
+
+def is_stale(spec: FmuSpec) -> bool:
+    """True when the FMU is missing or older than any source it bundles."""
+    if not spec.path.exists():
+        return True
+    built = spec.path.stat().st_mtime
+    return any(f.stat().st_mtime > built for f in source_files())
+
+
+def build_one(spec: FmuSpec) -> Path:
+    """Build one FMU (atomically) and return its path."""
+    import pythonfmu.builder
+    from pythonfmu import FmuBuilder
+
+    if not (Path(pythonfmu.builder.__file__).parent / "resources" / "binaries").is_dir():
+        raise RuntimeError(f"pythonfmu was imported from {Path(pythonfmu.__file__).parent} (an FMU's bundled "
+                           f"copy, without binaries): build in a fresh process (python -m cosim.build)")
+    BUILD_DIR.mkdir(exist_ok=True)
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    with tempfile.TemporaryDirectory(dir=BUILD_DIR, prefix=".building-") as tmp:
+        out = Path(tmp) / spec.path.name
+        FmuBuilder.build_FMU(spec.script, dest=out,
+                             project_files=[ROOT / p for p in BUNDLED_PACKAGES],
+                             canGetAndSetFMUstate=True, canSerializeFMUstate=False,
+                             canHandleVariableCommunicationStepSize=True)
+        os.replace(out, spec.path)
+    return spec.path
+
+
+def ensure_built(names=None, force: bool = False, quiet: bool = True) -> dict[str, Path]:
+    """Build the named FMUs (all by default) that are missing or stale; return their paths."""
+    names = list(FMUS) if names is None else list(names)
+    unknown = [n for n in names if n not in FMUS]
+    if unknown:
+        raise ValueError(f"unknown FMU(s) {unknown}; known: {sorted(FMUS)}")
+    paths = {}
+    for name in names:
+        spec = FMUS[name]
+        if force or is_stale(spec):
+            build_one(spec)
+            if not quiet:
+                print(f"built {spec.path.relative_to(ROOT)}")
+        elif not quiet:
+            print(f"up to date {spec.path.relative_to(ROOT)}")
+        paths[name] = spec.path
+    return paths
