@@ -2,7 +2,7 @@
 
 inputs      x, y [m], psi [rad], u, v [m/s], r [rad/s], delta_R_meas [rad], psi_ref [rad];
             oracle fault inputs, read only when fault_info = "oracle":
-            fault_rudder_stuck (Boolean), fault_rudder_angle [rad];
+            fault_rudder_stuck (Boolean), fault_rudder_stuck_angle [rad];
             fault_rudder_stuck_at_current (Boolean): the rudder froze at its measured angle
             delta_R_meas of the sample at which this becomes true;
             fault_T1_effectiveness, fault_T2_effectiveness [1] in [0, 1], default 1
@@ -59,7 +59,7 @@ class ControllerSlave(SafeSlave):
         for name, unit, text in _MEAS:
             self.declare(name, "input", 0.0, text, unit)
         self.declare("fault_rudder_stuck", "input", False, "oracle: rudder is stuck (fault_info = oracle)")
-        self.declare("fault_rudder_angle", "input", 0.0, "oracle: stuck rudder angle alpha (fault_info = oracle)",
+        self.declare("fault_rudder_stuck_angle", "input", 0.0, "oracle: stuck rudder angle alpha (fault_info = oracle)",
                      "rad", min=-math.pi / 6, max=math.pi / 6)
         self.declare("fault_rudder_stuck_at_current", "input", False,
                      "oracle: the rudder froze at its measured angle when this became true (fault_info = oracle)")
@@ -123,7 +123,7 @@ class ControllerSlave(SafeSlave):
     def on_step(self, t, h):
         if self.fault_info == "oracle":
             if self.fault_rudder_stuck:
-                self.check_range("fault_rudder_angle")
+                self.check_range("fault_rudder_stuck_angle")
             self.check_range("fault_T1_effectiveness")
             self.check_range("fault_T2_effectiveness")
         n = h / self.sample_time
@@ -136,7 +136,7 @@ class ControllerSlave(SafeSlave):
     def _sample(self, t: float) -> None:
         start = time.perf_counter()
         meas = Measurement(t, self.x, self.y, self.psi, self.u, self.v, self.r, self.delta_R_meas)
-        oracle = FaultInfo(bool(self.fault_rudder_stuck), float(self.fault_rudder_angle),
+        oracle = FaultInfo(bool(self.fault_rudder_stuck), float(self.fault_rudder_stuck_angle),
                            float(self.fault_T1_effectiveness), float(self.fault_T2_effectiveness),
                            bool(self.fault_rudder_stuck_at_current))
         cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle)

@@ -40,7 +40,7 @@ def test_paper_cases_carry_the_papers_settings(name):
     assert {e.time for e in case.scenario.events} == {t_fault}
     assert events["plant", "rudder_stuck"].value is True
     assert events["plant", "rudder_stuck_angle"].value == pytest.approx(math.radians(alpha_deg), abs=1e-15)
-    assert events["controller", "fault_rudder_angle"].value == events["plant", "rudder_stuck_angle"].value
+    assert events["controller", "fault_rudder_stuck_angle"].value == events["plant", "rudder_stuck_angle"].value
     assert events["controller", "fault_rudder_stuck"].value is True
     assert case.scenario.end == stop
 
@@ -108,21 +108,21 @@ def test_the_good_case_loads(tmp_path, test_fmus):
 
 
 @pytest.mark.parametrize("edit, fragment", [
-    (lambda t: 'colour = "red"\n' + t, "c.toml: unknown key(s) ['colour']; allowed:"),
-    (lambda t: t.replace('description = "tiny"\n', ""), "missing required key(s) ['description']"),
+    (lambda t: 'colour = "red"\n' + t, "c.toml: colour: unknown key"),
+    (lambda t: t.replace('description = "tiny"\n', ""), "c.toml: description: missing (required)"),
     (lambda t: t.replace("stop_time = 0.1", "stop_time = 0.105"), "stop_time 0.105 s is not a whole number of steps"),
-    (lambda t: t.replace("step = 0.01", "step = -1"), "'step' = -1 must be a number > 0"),
+    (lambda t: t.replace("step = 0.01", "step = -1"), "step: Input should be greater than 0 (got -1)"),
     (lambda t: t.replace('"source.count -> controller.u"', '"source.count => controller.u"'),
      "connections[0]: 'source.count => controller.u' is not of the form \"from.output -> to.input\""),
     (lambda t: t.replace('"source.count -> controller.u"', '"sauce.count -> controller.u"'),
      "unknown instance 'sauce'; instances: source, controller"),
     (lambda t: t.replace('fmu = "{gain}"', 'fmu = "FTMCP"'),
-     "[controllers.g]: unknown FMU 'FTMCP'; use one of AUVPlant, FTMPC, BFTC, Guidance or a path"),
+     "[controllers.g] fmu: unknown FMU 'FTMCP'; use one of AUVPlant, FTMPC, BFTC, Guidance or a path"),
     (lambda t: t.replace('fmu = "{source}"', 'fmu = "missing.fmu"'), "missing.fmu does not exist"),
-    (lambda t: t.replace("[fmus.controller]", "[fmus.controller]\ngain = 1"), "[fmus.controller]: unknown key(s) ['gain']"),
-    (lambda t: t.replace("[controllers.g]", "[controllers.g]\nkind = 'x'"), "[controllers.g]: unknown key(s) ['kind']"),
-    (lambda t: 'coupling = "euler"\n' + t, "coupling 'euler' is not one of jacobi, gauss-seidel"),
-    (lambda t: t + "[figures]\nfig = '1'\n", "[figures]: unknown key(s) ['fig']"),
+    (lambda t: t.replace("[fmus.controller]", "[fmus.controller]\ngain = 1"), "[fmus.controller] gain: unknown key"),
+    (lambda t: t.replace("[controllers.g]", "[controllers.g]\nkind = 'x'"), "[controllers.g] kind: unknown key"),
+    (lambda t: 'coupling = "euler"\n' + t, "coupling: Input should be 'jacobi' or 'gauss-seidel' (got 'euler')"),
+    (lambda t: t + "[figures]\nfig = '1'\n", "[figures] fig: unknown key"),
     (lambda t: t.replace("[fmus.controller]", '[fmus.ctrl]\nfmu = "{gain}"'), "[fmus] has no instance 'controller'"),
 ])
 def test_malformed_case_is_refused_on_load(tmp_path, test_fmus, edit, fragment, capsys):

@@ -34,7 +34,7 @@ def jacobi_loop(paths, controller="FTMPC", ctrl_params=None, stop=4.0, fault=(1.
             plant.set({**{n: c[n] for n in CMD}, "rudder_stuck": stuck,
                        "rudder_stuck_angle": fault[1] if stuck else 0.0})
             ctrl.set({**{MEAS[n]: y[n] for n in MEAS}, "psi_ref": 0.0, "fault_rudder_stuck": stuck,
-                      "fault_rudder_angle": fault[1] if stuck else 0.0})
+                      "fault_rudder_stuck_angle": fault[1] if stuck else 0.0})
             plant.do_step(t, h)
             ctrl.do_step(t, h)
             rows.append({"time": t, **y, **c})

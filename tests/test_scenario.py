@@ -46,22 +46,22 @@ def test_defaults_fill_in_model_variable_and_action(tmp_path):
 
 
 @pytest.mark.parametrize("data, fragment", [
-    ({"events": [], "stop": 1}, "unknown key(s) ['stop']; allowed: description, defaults, events, end"),
+    ({"events": [], "stop": 1}, "stop: unknown key"),
     ({"events": [{"time": 1, "model": "gain", "variable": "u", "value": 1}]},
-     "event 0: 'action' is given neither in the event nor in 'defaults'"),
+     "events[0]: 'action' given neither in the event nor in 'defaults'"),
     ({"events": [{"time": 1, "model": "gain", "variable": "u", "action": "scale", "value": 1}]},
-     "event 0: action 'scale' is not one of override, bias, reset"),
+     "events[0]: action: Input should be 'override', 'bias' or 'reset' (got 'scale')"),
     ({"events": [{"time": 1, "model": "gain", "variable": "u", "action": "override"}]},
-     "event 0: action 'override' needs a 'value'"),
+     "events[0]: action 'override' needs a 'value'"),
     ({"events": [{"time": 1, "model": "gain", "variable": "u", "action": "reset", "value": 0}]},
-     "event 0: a 'reset' takes no 'value'"),
+     "events[0]: a 'reset' takes no 'value'"),
     ({"events": [{"time": -1, "model": "gain", "variable": "u", "action": "reset"}]},
-     "event 0: 'time' = -1 must be a finite number of seconds >= 0"),
+     "events[0]: time: Input should be greater than or equal to 0 (got -1)"),
     ({"defaults": {"action": "override"}, "events": [{"time": 1, "model": "gain", "variable": "u", "value": 1},
                                                      {"time": 6, "model": "gain", "variable": "u", "value": 1}],
-      "end": 5}, "event 1: time 6 s is after the scenario's end 5 s"),
+      "end": 5}, "events[1]: time 6.0 s is after the scenario's end 5.0 s"),
     ({"events": [{"time": 1, "model": "gain", "variable": "u", "action": "reset", "when": 2}]},
-     "event 0: unknown key(s) ['when']"),
+     "events[0]: when: unknown key"),
 ])
 def test_malformed_scenarios_are_refused_with_what_is_wrong(tmp_path, data, fragment):
     path = write(tmp_path, data, "bad.json")

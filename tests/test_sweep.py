@@ -20,7 +20,7 @@ stop_time = 3.0
 [fixed]
 fault_info = "oracle"
 fault_time = 1.0
-alpha_deg = 20.0
+rudder_stuck_angle_deg = 20.0
 effectiveness = 0.0
 [grid]
 controller = ["ftmpc", "mpc"]
@@ -28,15 +28,16 @@ fault_type = ["rudder_stuck", "T1_effectiveness", "rudder_stuck_at_current"]
 """
 
 FAILING = """
-description = "one run beyond the rudder range (45 deg > 30 deg): refused inside its worker"
+description = "one run whose plant blows up (disturbance 1e300 times eq. 38): fails inside its worker"
 base_case = "case1"
 stop_time = 2.0
 [fixed]
 controller = "ftmpc"
 fault_type = "rudder_stuck"
 fault_time = 1.0
+rudder_stuck_angle_deg = 10.0
 [grid]
-alpha_deg = [10.0, 45.0]
+disturbance_scale = [1.0, 1e300]
 """
 
 
@@ -120,14 +121,13 @@ def test_resume_skips_finished_runs(small, client):
 def test_a_run_that_raises_in_its_worker_is_recorded_and_the_rest_complete(client, tmp_path):
     spec = sweep.load_spec(write_spec(tmp_path, FAILING, "failing"))
     result = sweep.run_sweep(spec, tmp_path / "out", client=client, progress=False, plots=False, keep_traces=True)
-    df = result.table.set_index("alpha_deg")
+    df = result.table.set_index("disturbance_scale")
     assert result.failed == 1
-    assert not df.loc[45.0, "ok"] and "rudder_stuck_angle" in df.loc[45.0, "error"]
-    assert "outside its declared range" in df.loc[45.0, "error"]
-    assert df.loc[10.0, "ok"] and df.loc[10.0, "max_heading_error_deg"] < 1.0
-    record = json.loads((tmp_path / "out" / "runs" / f"{df.loc[45.0, 'key']}.json").read_text())
-    assert record["ok"] is False and "ScenarioError" in record["error"]
-    trace = pd.read_csv(tmp_path / "out" / "traces" / f"{df.loc[10.0, 'key']}.csv")
+    assert not df.loc[1e300, "ok"] and "plant" in df.loc[1e300, "error"]
+    assert df.loc[1.0, "ok"] and df.loc[1.0, "max_heading_error_deg"] < 1.0
+    record = json.loads((tmp_path / "out" / "runs" / f"{df.loc[1e300, 'key']}.json").read_text())
+    assert record["ok"] is False and record["error"]
+    trace = pd.read_csv(tmp_path / "out" / "traces" / f"{df.loc[1.0, 'key']}.csv")
     assert len(trace) == 201 and trace["plant.delta_R"].iloc[-1] == pytest.approx(math.radians(10.0))
 
 
@@ -137,12 +137,12 @@ def test_axes_a_fault_type_does_not_use_are_dropped_and_runs_deduplicated(tmp_pa
         base_case = "case1"
         [grid]
         fault_type = ["rudder_stuck", "T2_effectiveness", "none"]
-        alpha_deg = {start = -30, stop = 30, num = 5}
+        rudder_stuck_angle_deg = {start = -30, stop = 30, num = 5}
         effectiveness = [0.0, 0.5]
     """, "dedupe"))
     runs = sweep.expand(spec)
     by_type = {t: [r for r in runs if r["fault_type"] == t] for t in ("rudder_stuck", "T2_effectiveness", "none")}
-    assert [r["alpha_deg"] for r in by_type["rudder_stuck"]] == [-30.0, -15.0, 0.0, 15.0, 30.0]
+    assert [r["rudder_stuck_angle_deg"] for r in by_type["rudder_stuck"]] == [-30.0, -15.0, 0.0, 15.0, 30.0]
     assert all(r["effectiveness"] is None for r in by_type["rudder_stuck"])
     assert sorted(r["effectiveness"] for r in by_type["T2_effectiveness"]) == [0.0, 0.5]
     assert len(by_type["none"]) == 1 and by_type["none"][0]["fault_time"] is None
@@ -156,7 +156,7 @@ def test_random_draws_follow_the_seed_and_the_bounds(tmp_path):
         [random]
         n = 25
         seed = {seed}
-        alpha_deg = {{min = -30, max = 30}}
+        rudder_stuck_angle_deg = {{min = -30, max = 30}}
         fault_time = {{min = 1.0, max = 4.0}}
         controller = ["ftmpc", "bftc"]
     """
@@ -164,17 +164,19 @@ def test_random_draws_follow_the_seed_and_the_bounds(tmp_path):
     b = sweep.expand(sweep.load_spec(write_spec(tmp_path, text.format(seed=7), "b")))
     c = sweep.expand(sweep.load_spec(write_spec(tmp_path, text.format(seed=8), "c")))
     assert [r["key"] for r in a] == [r["key"] for r in b] != [r["key"] for r in c]
-    assert all(-30 <= r["alpha_deg"] <= 30 and 1.0 <= r["fault_time"] <= 4.0 for r in a)
+    assert all(-30 <= r["rudder_stuck_angle_deg"] <= 30 and 1.0 <= r["fault_time"] <= 4.0 for r in a)
     assert {r["controller"] for r in a} == {"ftmpc", "bftc"}
 
 
 @pytest.mark.parametrize("body, message", [
-    ('base_case = "case1"\n[grid]\nalpha = [1]', "unknown axis 'alpha'"),
+    ('base_case = "case1"\n[grid]\nalpha = [1]', r"\[grid\] alpha: not an allowed name: Input should be 'controller'"),
     ('base_case = "case1"\n[grid]\ncontroller = ["pid"]', "controller 'pid'"),
     ('base_case = "case1"\n[grid]\nfault_type = ["rudder_stuck+gremlins"]', "gremlins"),
     ('base_case = "case9"', "no case named 'case9'"),
     ('base_case = "case1"\nstop_time = 1.005', "whole number"),
-    ('base_case = "case1"\n[random]\nseed = 1', "n = "),
+    ('base_case = "case1"\n[random]\nseed = 1', r"\[random\] n: missing"),
+    ('base_case = "case1"\n[grid]\nrudder_stuck_angle_deg = [10, 95]', r"rudder_stuck_angle_deg = 95.0 is outside \[-30, 30\]"),
+    ('base_case = "case1"\n[fixed]\nfault_type = "T1_effectiveness"\neffectiveness = 1.01', r"\[fixed\] effectiveness: effectiveness = 1.01 is outside \[0, 1\]"),
 ])
 def test_bad_specs_are_refused_with_a_message(tmp_path, body, message):
     path = write_spec(tmp_path, body, "bad")

@@ -6,9 +6,13 @@ Format (see ``cosim/cases/case1.toml``; a new case starts as a copy of one)::
     paper_section = "4.1"          # optional
     stop_time = 10.0               # [s], a whole number of steps
     step = 0.01                    # communication step h [s]
-    scenario = "../scenarios/case1.json"   # optional; relative to this file
     coupling = "jacobi"            # optional: "jacobi" (default) | "gauss-seidel"
     connections = ["plant.x -> controller.x", ...]   # "from.output -> to.input"
+    scenario = "more-events.json"  # optional: further events (OSP scenario JSON), relative to this file
+
+    [fault]                        # optional: the fault, stated once (cosim.config.fault)
+    time = 1.5                     # [s]
+    rudder_stuck_angle = 0.2617993877991494   # [rad]; or rudder_stuck_at_current, T1/T2_effectiveness
 
     [fmus.plant]                   # one table per instance, in stepping order (Gauss-Seidel)
     fmu = "AUVPlant"               # a name known to cosim.fmus.builder, or a path to an .fmu (relative to this file)
@@ -25,12 +29,18 @@ Format (see ``cosim/cases/case1.toml``; a new case starts as a copy of one)::
     [figures]                      # optional: the paper's figure numbers, for plot titles
     trajectory = "4a"
 
-:func:`load_case` checks the form; :func:`validate_system` checks names, types and ranges
-against the FMUs' model descriptions (done before any run).
+:func:`load_case` checks the form (:mod:`cosim.config.schema`, every problem at once) and what the
+file alone can tell: the FMU names and files, the connections' instances, whole steps, the
+scenario against the instances. :func:`cosim.engine.system.validate_system` then checks names,
+types and ranges against the FMUs' model descriptions (before any run).
+
+The fault's events (the plant's and the controller's oracle events) come first in the case's
+scenario, then those of the ``scenario`` file, if any. Paths in a case file (``scenario``, an
+``fmu`` ending in ``.fmu``) are relative to the case file, so a case copied to another folder keeps
+working when it names the project's FMUs by name and states its fault in ``[fault]``.
 """
 from __future__ import annotations
 
-import math
 import re
 import sys
 from dataclasses import dataclass, field
@@ -38,8 +48,10 @@ from pathlib import Path
 from typing import Any, Optional
 
 from cosim import COSIM_DIR
-from cosim.config.errors import CaseError, ScenarioError
-from cosim.config.scenario import Scenario, load_scenario
+from cosim.config.errors import CaseError, ConfigError, ScenarioError
+from cosim.config.fault import PLANT, Fault
+from cosim.config.scenario import EVENT_TIME_TOLERANCE, Scenario, load_scenario, parse_scenario
+from cosim.config.schema import CaseFile, check, problems_text
 from cosim.fmus.builder import FMUS
 
 if sys.version_info >= (3, 11):
@@ -54,12 +66,6 @@ CASES_DIR = COSIM_DIR / "cases"
 COUPLINGS = ("jacobi", "gauss-seidel")
 """Co-simulation schemes of the master (see :mod:`cosim.engine.loop`)."""
 CONTROLLER_INSTANCE = "controller"
-_TOP_KEYS = {"description", "paper_section", "stop_time", "step", "scenario", "coupling", "connections",
-             "fmus", "controllers", "figures"}
-_REQUIRED = ("description", "stop_time", "step", "connections", "fmus", "controllers")
-_FMU_KEYS = {"fmu", "parameters"}
-_CONTROLLER_KEYS = {"fmu", "label", "parameters"}
-FIGURE_KEYS = ("trajectory", "heading", "errors", "efforts", "solve_time")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _CONNECTION = re.compile(r"^\s*([A-Za-z_]\w*)\.(\S+)\s*->\s*([A-Za-z_]\w*)\.(\S+)\s*$")
 
@@ -96,12 +102,13 @@ class Case:
     paper_section: str
     stop_time: float
     step: float
-    scenario: Optional[Scenario]
+    scenario: Optional[Scenario]             # the fault's events, then the scenario file's
     coupling: str
     connections: tuple[Connection, ...]
     fmus: dict[str, dict[str, Any]]          # instance -> {"fmu": str | None, "parameters": {...}}
     controllers: dict[str, ControllerConfig]
     figures: dict[str, str]
+    fault: Optional[Fault] = None
 
     @property
     def name(self) -> str:
@@ -126,6 +133,8 @@ def case_path(case: str) -> Path:
     path = Path(case)
     if not path.exists():
         raise CaseError(f"case file {path} does not exist")
+    if not path.is_file():
+        raise CaseError(f"case file {path} is not a file (a directory?)")
     return path
 
 
@@ -137,134 +146,100 @@ def resolve_fmu(spec: str, case_file: Path) -> Path:
     return path if path.is_absolute() else (case_file.parent / path).resolve()
 
 
-def _check_fmu_spec(spec: Any, case_file: Path, where: str) -> str:
-    if not isinstance(spec, str) or not spec:
-        raise CaseError(f"{where}: 'fmu' must be a string")
+def _check_fmu_spec(spec: str, case_file: Path) -> Optional[str]:
+    """None if ``spec`` names a known FMU or an existing .fmu file, else the problem."""
     if spec in FMUS:
-        return spec
+        return None
     if spec.endswith(".fmu"):
-        if not resolve_fmu(spec, case_file).exists():
-            raise CaseError(f"{where}: FMU file {resolve_fmu(spec, case_file)} does not exist")
-        return spec
-    raise CaseError(f"{where}: unknown FMU {spec!r}; use one of {', '.join(FMUS)} or a path to an .fmu file")
+        path = resolve_fmu(spec, case_file)
+        return None if path.is_file() else f"FMU file {path} does not exist"
+    return f"unknown FMU {spec!r}; use one of {', '.join(FMUS)} or a path to an .fmu file"
 
 
-def _table(value: Any, where: str) -> dict:
-    if not isinstance(value, dict):
-        raise CaseError(f"{where} must be a table")
-    return value
-
-
-def _parameters(value: Any, where: str) -> dict[str, Any]:
-    params = _table(value, where)
-    for key, v in params.items():
-        if isinstance(v, (dict, list)) or hasattr(v, "isoformat"):
-            raise CaseError(f"{where}.{key}: a parameter value must be a number, boolean or string, not {v!r}")
-    return dict(params)
-
-
-def parse_connection(text: Any, where: str) -> Connection:
+def parse_connection(text: str, where: str) -> Connection:
     """Parse ``"from.var -> to.var"``."""
-    if not isinstance(text, str):
-        raise CaseError(f"{where}: {text!r} is not a string \"from.output -> to.input\"")
     m = _CONNECTION.match(text)
     if not m:
         raise CaseError(f"{where}: {text!r} is not of the form \"from.output -> to.input\"")
     return Connection(*m.groups())
 
 
+def read_toml(path: Path, error: type[ConfigError]) -> dict:
+    """The decoded TOML file; ``error`` with one line for an unreadable, non-UTF-8 or invalid file."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path.name}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot be read: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path.name}: not valid TOML: {exc}") from None
+
+
 def load_case(case: str | Path) -> Case:
-    """Read a case (a name in ``cosim/cases`` or a path) and its scenario; check their form."""
+    """Read a case (a name in ``cosim/cases`` or a path) and its scenario; check their form.
+
+    Raises :class:`CaseError` listing every problem with its section and key (or
+    :class:`ScenarioError` for the scenario file).
+    """
     path = case_path(str(case))
     where = path.name
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise CaseError(f"{where}: not valid TOML: {exc}") from None
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise CaseError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(sorted(_TOP_KEYS))}")
-    missing = [k for k in _REQUIRED if k not in data]
-    if missing:
-        raise CaseError(f"{where}: missing required key(s) {missing}")
-    if not isinstance(data["description"], str):
-        raise CaseError(f"{where}: 'description' must be a string")
-    section = str(data.get("paper_section", ""))
-    times = {}
-    for key in ("stop_time", "step"):
-        v = data[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise CaseError(f"{where}: '{key}' = {v!r} must be a number > 0 (seconds)")
-        times[key] = float(v)
-    n = round(times["stop_time"] / times["step"])
-    if abs(n * times["step"] - times["stop_time"]) > 1e-9 * max(1.0, times["stop_time"]):
-        raise CaseError(f"{where}: stop_time {times['stop_time']} s is not a whole number of steps of {times['step']} s")
-    coupling = data.get("coupling", "jacobi")
-    if coupling not in COUPLINGS:
-        raise CaseError(f"{where}: coupling {coupling!r} is not one of {', '.join(COUPLINGS)}")
-
-    fmus: dict[str, dict[str, Any]] = {}
-    for name, spec in _table(data["fmus"], f"{where}: [fmus]").items():
-        at = f"{where}: [fmus.{name}]"
-        if not _NAME.match(name):
-            raise CaseError(f"{at}: an instance name must be an identifier (letters, digits, _)")
-        spec = _table(spec, at)
-        unknown = sorted(set(spec) - _FMU_KEYS)
-        if unknown:
-            raise CaseError(f"{at}: unknown key(s) {unknown}; allowed: {', '.join(sorted(_FMU_KEYS))}")
-        if "fmu" not in spec and name != CONTROLLER_INSTANCE:
-            raise CaseError(f"{at}: 'fmu' is missing")
-        fmu = _check_fmu_spec(spec["fmu"], path, at) if "fmu" in spec else None
-        fmus[name] = {"fmu": fmu, "parameters": _parameters(spec.get("parameters", {}), f"{at}.parameters")}
-    if not fmus:
-        raise CaseError(f"{where}: [fmus] names no FMU")
-
-    controllers: dict[str, ControllerConfig] = {}
-    for name, spec in _table(data["controllers"], f"{where}: [controllers]").items():
-        at = f"{where}: [controllers.{name}]"
-        if not _NAME.match(name):
-            raise CaseError(f"{at}: a controller name must be an identifier (letters, digits, _)")
-        spec = _table(spec, at)
-        unknown = sorted(set(spec) - _CONTROLLER_KEYS)
-        if unknown:
-            raise CaseError(f"{at}: unknown key(s) {unknown}; allowed: {', '.join(sorted(_CONTROLLER_KEYS))}")
-        if "fmu" not in spec:
-            raise CaseError(f"{at}: 'fmu' is missing")
-        label = spec.get("label", name)
-        if not isinstance(label, str):
-            raise CaseError(f"{at}: 'label' must be a string")
-        controllers[name] = ControllerConfig(name, _check_fmu_spec(spec["fmu"], path, at), label,
-                                             _parameters(spec.get("parameters", {}), f"{at}.parameters"))
-    if not controllers:
-        raise CaseError(f"{where}: [controllers] names no controller")
-    if CONTROLLER_INSTANCE not in fmus:
-        raise CaseError(f"{where}: [fmus] has no instance '{CONTROLLER_INSTANCE}' for the compared controllers")
-
-    if not isinstance(data["connections"], list):
-        raise CaseError(f"{where}: 'connections' must be a list of \"from.output -> to.input\" strings")
-    connections = tuple(parse_connection(c, f"{where}: connections[{i}]") for i, c in enumerate(data["connections"]))
-    for i, c in enumerate(connections):
+    form = check(CaseFile, read_toml(path, CaseError), where, CaseError)
+    problems: list[str] = []
+    n = round(form.stop_time / form.step)
+    if abs(n * form.step - form.stop_time) > 1e-9 * max(1.0, form.stop_time):
+        problems.append(f"stop_time {form.stop_time} s is not a whole number of steps of {form.step} s")
+    for table, specs in (("fmus", form.fmus), ("controllers", form.controllers)):
+        for name, spec in specs.items():
+            if spec.fmu is None:
+                if table == "fmus" and name != CONTROLLER_INSTANCE:
+                    problems.append(f"[fmus.{name}] fmu: missing (required)")
+                continue
+            problem = _check_fmu_spec(spec.fmu, path)
+            if problem:
+                problems.append(f"[{table}.{name}] fmu: {problem}")
+    if CONTROLLER_INSTANCE not in form.fmus:
+        problems.append(f"[fmus] has no instance '{CONTROLLER_INSTANCE}' for the compared controllers")
+    connections = []
+    for i, text in enumerate(form.connections):
+        try:
+            c = parse_connection(text, f"connections[{i}]")
+        except CaseError as exc:
+            problems.append(str(exc))
+            continue
         for inst in (c.src, c.dst):
-            if inst not in fmus:
-                raise CaseError(f"{where}: connections[{i}] {str(c)!r}: unknown instance {inst!r}; "
-                                f"instances: {', '.join(fmus)}")
+            if inst not in form.fmus:
+                problems.append(f"connections[{i}] {str(c)!r}: unknown instance {inst!r}; "
+                                f"instances: {', '.join(form.fmus)}")
+        connections.append(c)
+    if problems:
+        raise CaseError(problems_text(where, problems))
 
-    figures = _table(data.get("figures", {}), f"{where}: [figures]")
-    unknown = sorted(set(figures) - set(FIGURE_KEYS))
-    if unknown:
-        raise CaseError(f"{where}: [figures]: unknown key(s) {unknown}; allowed: {', '.join(FIGURE_KEYS)}")
-
+    events: list = form.fault.events(PLANT, CONTROLLER_INSTANCE) if form.fault else []
+    description = form.fault.describe() if form.fault else ""
+    end = None
+    if form.scenario is not None:
+        file_scenario = load_scenario((path.parent / form.scenario).resolve())
+        events += [{"time": e.time, "model": e.model, "variable": e.variable, "action": e.action,
+                    **({} if e.action == "reset" else {"value": e.value})} for e in file_scenario.events]
+        description = "; ".join(d for d in (description, file_scenario.description) if d)
+        end = file_scenario.end
+        if end is not None and form.stop_time > end + EVENT_TIME_TOLERANCE:
+            raise ScenarioError(f"{where}: stop_time {form.stop_time} s is past the end of its scenario "
+                                f"{file_scenario.name} ({end} s)")
     scenario = None
-    if "scenario" in data:
-        if not isinstance(data["scenario"], str):
-            raise CaseError(f"{where}: 'scenario' must be a path (string) to a scenario JSON file")
-        scenario_file = (path.parent / data["scenario"]).resolve()
-        scenario = load_scenario(scenario_file)
+    if events:
+        scenario = parse_scenario({"description": description, "events": events, "end": end or form.stop_time},
+                                  path.parent / form.scenario if form.scenario else None)
         for e in scenario.events:
-            if e.model not in fmus:
+            if e.model not in form.fmus:
                 raise ScenarioError(f"{scenario.name}: event {e.index}: unknown model {e.model!r}; "
-                                    f"the case's instances are: {', '.join(fmus)}")
-    return Case(path, data["description"], section, times["stop_time"], times["step"], scenario, coupling,
-                connections, fmus, controllers, {k: str(v) for k, v in figures.items()})
-
-
+                                    f"the case's instances are: {', '.join(form.fmus)}")
+    fmus = {name: {"fmu": spec.fmu, "parameters": dict(spec.parameters)} for name, spec in form.fmus.items()}
+    controllers = {name: ControllerConfig(name, spec.fmu, spec.label or name, dict(spec.parameters))
+                   for name, spec in form.controllers.items()}
+    figures = {k: v for k, v in form.figures.model_dump().items() if v is not None}
+    return Case(path, form.description, str(form.paper_section), form.stop_time, form.step, scenario, form.coupling,
+                tuple(connections), fmus, controllers, figures, form.fault)

@@ -34,16 +34,13 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 from cosim.config.errors import ScenarioError
+from cosim.config.schema import ScenarioFile, check, problems_text
 from cosim.hosting.variables import article, coerce_value, is_number
 
 __all__ = ["ScenarioError", "Event", "Scenario", "load_scenario", "parse_scenario", "validate_scenario", "apply_step",
            "EVENT_TIME_TOLERANCE"]
 
 EVENT_TIME_TOLERANCE = 1e-9
-ACTIONS = ("override", "bias", "reset")
-_TOP_KEYS = ("description", "defaults", "events", "end")
-_DEFAULT_KEYS = ("model", "variable", "action")
-_EVENT_KEYS = ("time", "model", "variable", "action", "value")
 SETTABLE = ("input", "parameter")
 
 
@@ -99,59 +96,28 @@ def load_scenario(path: Path | str) -> Scenario:
 
 
 def parse_scenario(data: Any, path: Optional[Path] = None) -> Scenario:
-    """Build a :class:`Scenario` from the decoded JSON ``data``."""
+    """Build a :class:`Scenario` from the decoded JSON ``data``; :class:`ScenarioError` lists every problem."""
     where = path.name if path else "<scenario>"
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{where}: the top level must be a JSON object with keys {', '.join(_TOP_KEYS)}")
-    unknown = sorted(set(data) - set(_TOP_KEYS))
-    if unknown:
-        raise ScenarioError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(_TOP_KEYS)}")
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise ScenarioError(f"{where}: 'description' must be a string")
-    defaults = data.get("defaults", {})
-    if not isinstance(defaults, dict):
-        raise ScenarioError(f"{where}: 'defaults' must be an object with keys {', '.join(_DEFAULT_KEYS)}")
-    unknown = sorted(set(defaults) - set(_DEFAULT_KEYS))
-    if unknown:
-        raise ScenarioError(f"{where}: defaults: unknown key(s) {unknown}; allowed: {', '.join(_DEFAULT_KEYS)}")
-    end = data.get("end")
-    if end is not None and (not is_number(end) or not math.isfinite(end) or end < 0):
-        raise ScenarioError(f"{where}: 'end' = {end!r} must be a finite number of seconds >= 0")
-    raw_events = data.get("events")
-    if not isinstance(raw_events, list):
-        raise ScenarioError(f"{where}: 'events' must be a list of event objects")
-    events = []
-    for i, raw in enumerate(raw_events):
-        at = f"{where}: event {i}"
-        if not isinstance(raw, dict):
-            raise ScenarioError(f"{at}: must be an object with keys {', '.join(_EVENT_KEYS)}")
-        unknown = sorted(set(raw) - set(_EVENT_KEYS))
-        if unknown:
-            raise ScenarioError(f"{at}: unknown key(s) {unknown}; allowed: {', '.join(_EVENT_KEYS)}")
-        time = raw.get("time")
-        if not is_number(time) or not math.isfinite(time) or time < 0:
-            raise ScenarioError(f"{at}: 'time' = {time!r} must be a finite number of seconds >= 0")
-        fields_ = {}
-        for key in _DEFAULT_KEYS:
-            value = raw.get(key, defaults.get(key))
-            if value is None:
-                raise ScenarioError(f"{at}: '{key}' is given neither in the event nor in 'defaults'")
-            if not isinstance(value, str):
-                raise ScenarioError(f"{at}: '{key}' = {value!r} must be a string")
-            fields_[key] = value
-        if fields_["action"] not in ACTIONS:
-            raise ScenarioError(f"{at}: action {fields_['action']!r} is not one of {', '.join(ACTIONS)}")
-        if fields_["action"] == "reset":
-            if "value" in raw:
-                raise ScenarioError(f"{at}: a 'reset' takes no 'value' (it removes the override or bias)")
-        elif "value" not in raw:
-            raise ScenarioError(f"{at}: action {fields_['action']!r} needs a 'value'")
-        if end is not None and time > end + EVENT_TIME_TOLERANCE:
-            raise ScenarioError(f"{at}: time {time} s is after the scenario's end {end} s")
-        events.append(Event(i, float(time), fields_["model"], fields_["variable"], fields_["action"],
-                            raw.get("value")))
-    return Scenario(path, description, tuple(events), None if end is None else float(end))
+    form = check(ScenarioFile, data, where, ScenarioError, sections=-1)
+    problems, events = [], []
+    for i, raw in enumerate(form.events):
+        at = f"events[{i}]"
+        fields_ = {key: getattr(raw, key) or getattr(form.defaults, key) for key in ("model", "variable", "action")}
+        missing = [key for key, value in fields_.items() if value is None]
+        if missing:
+            problems.append(f"{at}: {', '.join(map(repr, missing))} given neither in the event nor in 'defaults'")
+            continue
+        has_value = "value" in raw.model_fields_set
+        if fields_["action"] == "reset" and has_value:
+            problems.append(f"{at}: a 'reset' takes no 'value' (it removes the override or bias)")
+        elif fields_["action"] != "reset" and not has_value:
+            problems.append(f"{at}: action {fields_['action']!r} needs a 'value'")
+        if form.end is not None and raw.time > form.end + EVENT_TIME_TOLERANCE:
+            problems.append(f"{at}: time {raw.time} s is after the scenario's end {form.end} s")
+        events.append(Event(i, float(raw.time), fields_["model"], fields_["variable"], fields_["action"], raw.value))
+    if problems:
+        raise ScenarioError(problems_text(where, problems))
+    return Scenario(path, form.description, tuple(events), form.end)
 
 
 def apply_step(time: float, h: float) -> int:

@@ -17,7 +17,7 @@ Spec format::
 
     [grid]                          # optional: axis -> list of values (or {start, stop, num}); Cartesian product
     controller = ["ftmpc", "mpc", "bftc"]
-    alpha_deg = {start = -30, stop = 30, num = 7}
+    rudder_stuck_angle_deg = {start = -30, stop = 30, num = 7}
 
     [random]                        # optional: n draws with a seed, crossed with the grid
     n = 20
@@ -31,14 +31,18 @@ Axes (defaults from the base case where it has them):
     fault_info         oracle | detect                              (default: the base case's)
     fault_type         none | rudder_stuck | rudder_stuck_at_current | T1_effectiveness | T2_effectiveness,
                        or several joined by "+" (e.g. "T1_effectiveness+rudder_stuck")
-    alpha_deg          stuck angle [deg] for rudder_stuck            (default: the base case's)
+    rudder_stuck_angle_deg  the fault's rudder_stuck_angle in degrees, within eq. (6)'s range
+                       (rudder_stuck only; default: the base case's [fault])
     fault_time         [s]                                           (default: the base case's)
     effectiveness      in [0, 1] for the T*_effectiveness faults     (default 0: dead)
     disturbance_scale  factor on the plant's dist_*_amp              (default 1; the controllers'
                        d_bar_* stay those of the base case: they are the design bound)
 
+Each run's fault is a :class:`cosim.config.fault.Fault` made from its axes (so a value the
+fault cannot take, such as an angle past the rudder's range, is refused when the spec is
+expanded, before anything runs), and gives the plant's and the controller's oracle events.
 Axes that do not apply to a run's fault type are dropped from it (set to None), so e.g. a grid
-of alpha x fault_type does not repeat the thruster runs once per alpha.
+of angle x fault_type does not repeat the thruster runs once per alpha.
 
 Execution: a ``distributed.LocalCluster`` with one single-threaded worker process per core (a
 pythonfmu FMU runs its Python code in the host's interpreter, so two FMU runs never share a
@@ -67,11 +71,16 @@ import time
 import traceback
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Optional, Sequence
+from typing import Any, Iterable, Literal, Mapping, Optional, Sequence, Union
+
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, StrictFloat
 
 from cosim import COSIM_DIR
-from cosim.config.case import CONTROLLER_INSTANCE, Case, ControllerConfig, load_case
-from cosim.config.errors import CaseError, ScenarioError
+from auv_model.parameters import TABLE1
+from cosim.config.case import CONTROLLER_INSTANCE, COUPLINGS, Case, ControllerConfig, load_case, read_toml
+from cosim.config.schema import check, problems_text
+from cosim.config.errors import ConfigError, SweepError
+from cosim.config.fault import PLANT, Fault
 from cosim.config.scenario import parse_scenario
 from cosim.engine.system import System, build_system
 
@@ -86,17 +95,16 @@ CONTROLLERS = {
 }
 FAULT_INFO = ("oracle", "detect")
 FAULT_COMPONENTS = ("rudder_stuck", "rudder_stuck_at_current", "T1_effectiveness", "T2_effectiveness")
-AXES = ("controller", "fault_info", "fault_type", "alpha_deg", "fault_time", "effectiveness", "disturbance_scale")
-_NUMERIC = ("alpha_deg", "fault_time", "effectiveness", "disturbance_scale")
-_TOP_KEYS = {"description", "base_case", "stop_time", "coupling", "fixed", "grid", "random"}
+AXES = ("controller", "fault_info", "fault_type", "rudder_stuck_angle_deg", "fault_time", "effectiveness",
+        "disturbance_scale")
+_NUMERIC = ("rudder_stuck_angle_deg", "fault_time", "effectiveness", "disturbance_scale")
+_RANGES = {"rudder_stuck_angle_deg": (round(math.degrees(TABLE1.delta_R_min), 9), round(math.degrees(TABLE1.delta_R_max), 9)),
+           "fault_time": (0.0, math.inf), "effectiveness": (0.0, 1.0), "disturbance_scale": (0.0, math.inf)}
+"""Each numeric axis's range: the fault's (cosim.config.fault, eq. 6) or a physical one."""
 _TIMING = ("solve_time_mean_ms", "solve_time_median_ms", "solve_time_p99_ms")
 """Metrics that are wall-clock measurements (differ between any two runs)."""
 RESULT_COLUMNS = ("key", "ok", "error", *AXES, "recovered", "recovery_time_s", "max_heading_error_deg",
                   "controllable", "not_controllable_samples")
-
-
-class SweepError(ValueError):
-    """A sweep spec is malformed."""
 
 
 # ====================================================================== the spec
@@ -116,6 +124,42 @@ class Spec:
         return self.path.stem if self.path else "sweep"
 
 
+AxisName = Literal[AXES]
+AxisValue = Union[StrictStr, StrictFloat, StrictInt]
+
+
+class _Range(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    start: float = Field(allow_inf_nan=False)
+    stop: float = Field(allow_inf_nan=False)
+    num: StrictInt = Field(ge=1)
+
+
+class _Uniform(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    min: float = Field(allow_inf_nan=False)
+    max: float = Field(allow_inf_nan=False)
+
+
+class _Random(BaseModel):
+    """``[random]``: ``n`` draws with ``seed``; every other key is an axis (``{min, max}`` or a list)."""
+    model_config = ConfigDict(extra="allow")
+    n: StrictInt = Field(ge=1, description="number of draws")
+    seed: StrictInt = 0
+
+
+class SweepFile(BaseModel):
+    """A sweep spec's form (see the module doc)."""
+    model_config = ConfigDict(extra="forbid")
+    description: StrictStr = ""
+    base_case: StrictStr
+    stop_time: Optional[float] = Field(None, gt=0, allow_inf_nan=False)
+    coupling: Optional[Literal[COUPLINGS]] = None
+    fixed: dict[AxisName, AxisValue] = {}
+    grid: dict[AxisName, Union[list[AxisValue], _Range]] = {}
+    random: Optional[_Random] = None
+
+
 def _fault_components(fault_type: str) -> list[str]:
     if fault_type == "none":
         return []
@@ -127,142 +171,123 @@ def _fault_components(fault_type: str) -> list[str]:
     return parts
 
 
-def _check_value(axis: str, value: Any, where: str) -> Any:
+def _check_value(axis: str, value: Any) -> Any:
+    """The axis value as the run uses it; SweepError (without location) when it cannot be one."""
     if axis == "controller":
         if value not in CONTROLLERS:
-            raise SweepError(f"{where}: controller {value!r} is not one of {', '.join(CONTROLLERS)}")
+            raise SweepError(f"controller {value!r} is not one of {', '.join(CONTROLLERS)}")
     elif axis == "fault_info":
         if value not in FAULT_INFO:
-            raise SweepError(f"{where}: fault_info {value!r} is not one of {', '.join(FAULT_INFO)}")
+            raise SweepError(f"fault_info {value!r} is not one of {', '.join(FAULT_INFO)}")
     elif axis == "fault_type":
         if not isinstance(value, str):
-            raise SweepError(f"{where}: fault_type must be a string, not {value!r}")
+            raise SweepError(f"fault_type must be a string, not {value!r}")
         _fault_components(value)
     elif axis in _NUMERIC:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise SweepError(f"{where}: {axis} = {value!r} must be a finite number")
-        if axis in ("fault_time", "disturbance_scale") and value < 0:
-            raise SweepError(f"{where}: {axis} = {value!r} must be >= 0")
+            raise SweepError(f"{axis} = {value!r} must be a finite number")
         value = float(value)
+        lo, hi = _RANGES.get(axis, (-math.inf, math.inf))
+        if not lo <= value <= hi:
+            raise SweepError(f"{axis} = {value!r} is outside [{lo:.6g}, {hi:.6g}]")
     return value
 
 
-def _axis_values(axis: str, raw: Any, where: str) -> list:
-    if isinstance(raw, dict):
-        if set(raw) != {"start", "stop", "num"}:
-            raise SweepError(f"{where}: a range is {{start = .., stop = .., num = ..}}, got keys {sorted(raw)}")
-        num = raw["num"]
-        if not isinstance(num, int) or isinstance(num, bool) or num < 1:
-            raise SweepError(f"{where}: num = {num!r} must be an integer >= 1")
-        a, b = float(raw["start"]), float(raw["stop"])
-        raw = [a + (b - a) * i / (num - 1) for i in range(num)] if num > 1 else [a]
+def _values(axis: str, raw: Any, at: str, problems: list[str]) -> list:
+    if isinstance(raw, _Range):
+        raw = ([raw.start + (raw.stop - raw.start) * i / (raw.num - 1) for i in range(raw.num)]
+               if raw.num > 1 else [raw.start])
     if not isinstance(raw, list) or not raw:
-        raise SweepError(f"{where}: must be a non-empty list of values (or a range {{start, stop, num}})")
-    return [_check_value(axis, v, where) for v in raw]
+        problems.append(f"{at}: must be a non-empty list of values (or a range {{start, stop, num}})")
+        return []
+    out = []
+    for v in raw:
+        try:
+            out.append(_check_value(axis, v))
+        except SweepError as exc:
+            problems.append(f"{at}: {exc}")
+    return out
 
 
 def load_spec(path: str | Path) -> Spec:
-    """Read and check a spec; ``path`` is a file or the name of one in ``cosim/sweeps``."""
-    import tomllib
+    """Read and check a spec; ``path`` is a file or the name of one in ``cosim/sweeps``.
 
+    Raises :class:`SweepError` listing every problem with its section and key.
+    """
     path = Path(path)
     if not path.exists() and (SWEEPS_DIR / f"{path}.toml").exists():
         path = SWEEPS_DIR / f"{path}.toml"
-    if not path.exists():
+    if not path.is_file():
         known = ", ".join(sorted(p.stem for p in SWEEPS_DIR.glob("*.toml")))
-        raise SweepError(f"sweep spec {path} does not exist (specs in cosim/sweeps: {known})")
+        raise SweepError(f"sweep spec {path} {'is not a file' if path.exists() else 'does not exist'} "
+                         f"(specs in cosim/sweeps: {known})")
     where = path.name
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{where}: not valid TOML: {exc}") from None
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise SweepError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(sorted(_TOP_KEYS))}")
-    if "base_case" not in data or not isinstance(data["base_case"], str):
-        raise SweepError(f"{where}: 'base_case' (a case name or a path to a case .toml) is required")
-    base = data["base_case"]
-    rel = (path.parent / base)
+    form = check(SweepFile, read_toml(path, SweepError), where, SweepError)
+    base = form.base_case
+    rel = path.parent / base
     try:
         case = load_case(rel if base.endswith(".toml") and rel.exists() else base)
-    except (CaseError, ScenarioError) as exc:
+    except ConfigError as exc:
         raise SweepError(f"{where}: base_case {base!r}: {exc}") from None
-    stop = data.get("stop_time", case.stop_time)
-    if isinstance(stop, bool) or not isinstance(stop, (int, float)) or not stop > 0:
-        raise SweepError(f"{where}: stop_time = {stop!r} must be a number > 0")
+    problems: list[str] = []
+    stop = case.stop_time if form.stop_time is None else form.stop_time
     n = round(stop / case.step)
     if abs(n * case.step - stop) > 1e-9 * max(1.0, stop):
-        raise SweepError(f"{where}: stop_time {stop} s is not a whole number of the case's steps ({case.step} s)")
-    coupling = data.get("coupling", case.coupling)
-    from cosim.config.case import COUPLINGS
-    if coupling not in COUPLINGS:
-        raise SweepError(f"{where}: coupling {coupling!r} is not one of {', '.join(COUPLINGS)}")
-
-    def table(key):
-        value = data.get(key, {})
-        if not isinstance(value, dict):
-            raise SweepError(f"{where}: [{key}] must be a table")
-        return value
-
+        problems.append(f"stop_time {stop} s is not a whole number of the case's steps ({case.step} s)")
     fixed = {}
-    for axis, value in table("fixed").items():
-        if axis not in AXES:
-            raise SweepError(f"{where}: [fixed]: unknown axis {axis!r}; axes: {', '.join(AXES)}")
-        fixed[axis] = _check_value(axis, value, f"{where}: [fixed] {axis}")
-    grid = {}
-    for axis, values in table("grid").items():
-        if axis not in AXES:
-            raise SweepError(f"{where}: [grid]: unknown axis {axis!r}; axes: {', '.join(AXES)}")
-        grid[axis] = _axis_values(axis, values, f"{where}: [grid] {axis}")
-    rnd = dict(table("random"))
-    random = {}
-    if rnd:
-        n_draws, seed = rnd.pop("n", None), rnd.pop("seed", 0)
-        if not isinstance(n_draws, int) or isinstance(n_draws, bool) or n_draws < 1:
-            raise SweepError(f"{where}: [random] needs n = <number of draws >= 1>")
-        if not isinstance(seed, int) or isinstance(seed, bool):
-            raise SweepError(f"{where}: [random] seed = {seed!r} must be an integer")
+    for axis, value in form.fixed.items():
+        try:
+            fixed[axis] = _check_value(axis, value)
+        except SweepError as exc:
+            problems.append(f"[fixed] {axis}: {exc}")
+    grid = {axis: _values(axis, raw, f"[grid] {axis}", problems) for axis, raw in form.grid.items()}
+    random: dict[str, Any] = {}
+    if form.random is not None:
         axes = {}
-        for axis, dist in rnd.items():
-            at = f"{where}: [random] {axis}"
+        for axis, dist in (form.random.model_extra or {}).items():
+            at = f"[random] {axis}"
             if axis not in AXES:
-                raise SweepError(f"{at}: unknown axis; axes: {', '.join(AXES)}")
-            if axis in grid:
-                raise SweepError(f"{at}: the axis is also in [grid]")
-            if isinstance(dist, dict):
+                problems.append(f"{at}: unknown axis; axes: {', '.join(AXES)}")
+            elif axis in grid:
+                problems.append(f"{at}: the axis is also in [grid]")
+            elif isinstance(dist, dict):
                 if set(dist) != {"min", "max"} or axis not in _NUMERIC:
-                    raise SweepError(f"{at}: a numeric axis is drawn from {{min = .., max = ..}}; "
-                                     f"any axis from a list of choices")
-                lo, hi = (_check_value(axis, dist[k], at) for k in ("min", "max"))
+                    problems.append(f"{at}: a numeric axis is drawn from {{min = .., max = ..}}; "
+                                    f"any axis from a list of choices")
+                    continue
+                try:
+                    lo, hi = (_check_value(axis, dist[k]) for k in ("min", "max"))
+                except SweepError as exc:
+                    problems.append(f"{at}: {exc}")
+                    continue
                 if lo > hi:
-                    raise SweepError(f"{at}: min {lo} > max {hi}")
+                    problems.append(f"{at}: min {lo} > max {hi}")
                 axes[axis] = ("uniform", lo, hi)
             else:
-                axes[axis] = ("choice", _axis_values(axis, dist, at))
-        random = {"n": n_draws, "seed": seed, "axes": axes}
+                axes[axis] = ("choice", _values(axis, dist, at, problems))
+        random = {"n": form.random.n, "seed": form.random.seed, "axes": axes}
     overlap = sorted(set(fixed) & (set(grid) | set(random.get("axes", {}))))
     if overlap:
-        raise SweepError(f"{where}: axis(es) {overlap} are both fixed and varied")
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise SweepError(f"{where}: 'description' must be a string")
-    return Spec(path, description, case, float(stop), coupling, fixed, grid, random)
+        problems.append(f"axis(es) {overlap} are both fixed and varied")
+    if problems:
+        raise SweepError(problems_text(where, problems))
+    return Spec(path, form.description, case, float(stop), form.coupling or case.coupling, fixed, grid, random)
 
 
 def _base_defaults(case: Case) -> dict[str, Any]:
-    """The axis values the base case itself has."""
-    from cosim.studies import metrics
+    """The axis values the base case itself has (from its ``[fault]``)."""
     ctrl_params = case.fmus.get(CONTROLLER_INSTANCE, {}).get("parameters", {})
     d: dict[str, Any] = {"controller": "ftmpc", "fault_info": ctrl_params.get("fault_info", "detect"),
-                         "fault_type": "none", "alpha_deg": None, "fault_time": metrics.fault_time(case),
+                         "fault_type": "none", "rudder_stuck_angle_deg": None, "fault_time": None,
                          "effectiveness": 0.0, "disturbance_scale": 1.0}
-    if case.scenario is not None:
-        angles = [e.value for e in case.scenario.events if e.model == "plant"
-                  and e.variable == "rudder_stuck_angle" and e.action == "override"]
-        if case.scenario.first_time("plant", "rudder_stuck", True) is not None:
-            d["fault_type"] = "rudder_stuck"
-        if angles:
-            d["alpha_deg"] = round(math.degrees(float(angles[0])), 9)
+    if case.fault is not None:
+        d["fault_type"] = "+".join(case.fault.components)
+        d["fault_time"] = case.fault.time
+        if case.fault.rudder_stuck_angle is not None:
+            d["rudder_stuck_angle_deg"] = round(math.degrees(case.fault.rudder_stuck_angle), 9)
+        thrusters = [e for e in (case.fault.T1_effectiveness, case.fault.T2_effectiveness) if e is not None]
+        if thrusters:
+            d["effectiveness"] = thrusters[0]
     return d
 
 
@@ -271,9 +296,10 @@ def _normalise(spec: Spec, point: Mapping[str, Any]) -> dict[str, Any]:
     p = dict(point)
     parts = _fault_components(p["fault_type"])
     if "rudder_stuck" not in parts:
-        p["alpha_deg"] = None
-    elif p["alpha_deg"] is None:
-        raise SweepError(f"{spec.name}: fault_type {p['fault_type']!r} needs alpha_deg (the base case has none)")
+        p["rudder_stuck_angle_deg"] = None
+    elif p["rudder_stuck_angle_deg"] is None:
+        raise SweepError(f"{spec.name}: fault_type {p['fault_type']!r} needs rudder_stuck_angle_deg "
+                         f"(the base case has none)")
     if not any(c.endswith("_effectiveness") for c in parts):
         p["effectiveness"] = None
     if not parts:
@@ -285,6 +311,8 @@ def _normalise(spec: Spec, point: Mapping[str, Any]) -> dict[str, Any]:
             p[k] = float(round(float(p[k]), 9))
     run = {"case": spec.case.name, "stop_time": spec.stop_time, "coupling": spec.coupling}
     run.update({k: p[k] for k in AXES})
+    if parts:
+        run_fault(run)  # a run whose fault cannot happen (e.g. an angle beyond the rudder's range) fails here
     return run
 
 
@@ -326,44 +354,46 @@ def expand(spec: Spec) -> list[dict[str, Any]]:
 
 
 # ====================================================================== one run
-def _scenario_events(run: Mapping[str, Any]) -> list[dict[str, Any]]:
-    t = run["fault_time"]
-    events = []
-    for part in _fault_components(run["fault_type"]):
+def run_fault(run: Mapping[str, Any]) -> Optional[Fault]:
+    """The run's fault, from its axes (None for ``fault_type = "none"``); SweepError if it cannot happen."""
+    parts = _fault_components(run["fault_type"])
+    if not parts:
+        return None
+    fields: dict[str, Any] = {"time": run["fault_time"]}
+    for part in parts:
         if part == "rudder_stuck":
-            a = math.radians(run["alpha_deg"])
-            events += [{"time": t, "model": "plant", "variable": "rudder_stuck_angle", "value": a},
-                       {"time": t, "model": "plant", "variable": "rudder_stuck", "value": True},
-                       {"time": t, "model": CONTROLLER_INSTANCE, "variable": "fault_rudder_angle", "value": a},
-                       {"time": t, "model": CONTROLLER_INSTANCE, "variable": "fault_rudder_stuck", "value": True}]
+            fields["rudder_stuck_angle"] = math.radians(run["rudder_stuck_angle_deg"])
         elif part == "rudder_stuck_at_current":
-            events += [{"time": t, "model": "plant", "variable": "rudder_stuck_at_current", "value": True},
-                       {"time": t, "model": CONTROLLER_INSTANCE, "variable": "fault_rudder_stuck_at_current",
-                        "value": True}]
+            fields["rudder_stuck_at_current"] = True
         else:
-            e = run["effectiveness"]
-            events += [{"time": t, "model": "plant", "variable": part, "value": e},
-                       {"time": t, "model": CONTROLLER_INSTANCE, "variable": f"fault_{part}", "value": e}]
-    return events
+            fields[part] = run["effectiveness"]
+    try:
+        return Fault(**fields)
+    except ValueError as exc:
+        detail = "; ".join(e["msg"] for e in exc.errors(include_url=False)) if hasattr(exc, "errors") else str(exc)
+        raise SweepError(f"run {run_label(run)}: the fault cannot happen: {detail}") from None
+
+
+def run_label(run: Mapping[str, Any]) -> str:
+    return " ".join(f"{k}={run[k]}" for k in AXES if run.get(k) is not None)
 
 
 def make_case(case: Case, run: Mapping[str, Any]) -> Case:
-    """The base case with the run's stop time, disturbance scale, fault scenario and controller."""
+    """The base case with the run's stop time, disturbance scale, fault and controller."""
     fmus = copy.deepcopy(case.fmus)
     scale = run["disturbance_scale"]
     plant = fmus.get("plant", {}).get("parameters", {})
     for ch in ("X", "Y", "N"):
         if f"dist_{ch}_amp" in plant:
             plant[f"dist_{ch}_amp"] = float(plant[f"dist_{ch}_amp"]) * scale
-    events = _scenario_events(run)
-    description = f"sweep run: {run['fault_type']} at {run['fault_time']} s"
-    scenario = (parse_scenario({"description": description, "defaults": {"action": "override"}, "events": events,
-                                "end": run["stop_time"]}, None) if events else None)
+    fault = run_fault(run)
+    scenario = (parse_scenario({"description": f"sweep run: {fault.describe()}", "events": fault.events(
+        PLANT, CONTROLLER_INSTANCE), "end": run["stop_time"]}, None) if fault else None)
     controllers = dict(case.controllers)
     name = run["controller"]
     if name not in controllers:
         controllers[name] = CONTROLLERS[name]
-    return replace(case, fmus=fmus, scenario=scenario, stop_time=float(run["stop_time"]),
+    return replace(case, fmus=fmus, scenario=scenario, fault=fault, stop_time=float(run["stop_time"]),
                    coupling=run["coupling"], controllers=controllers)
 
 
@@ -723,7 +753,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         spec = load_spec(args.spec)
         runs = expand(spec)
-    except (SweepError, CaseError, ScenarioError) as exc:
+    except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.workers is not None and args.workers < 1:
@@ -734,7 +764,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for r in runs:
             rec = _load_record(out_dir, r["key"])
             state = "-" if rec is None else ("done" if rec.get("ok") else "failed")
-            print(r["key"], state, " ".join(f"{k}={r[k]}" for k in AXES if r[k] is not None))
+            print(r["key"], state, run_label(r))
         print(f"{len(runs)} runs", file=sys.stderr)
         return 0
     try:

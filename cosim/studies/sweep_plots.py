@@ -81,7 +81,7 @@ def _heatmap(plt, df, xcol, metric, label, title, path, recovery):
                         color="k" if not np.isfinite(Z[a, b]) or Z[a, b] > vmin + 0.6 * (vmax - vmin) else "w")
         ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], fontsize=7)
         ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
-        ax.set_xlabel("alpha [deg]" if xcol == "alpha_deg" else "thruster effectiveness")
+        ax.set_xlabel("rudder stuck angle alpha [deg]" if xcol == "rudder_stuck_angle_deg" else "thruster effectiveness")
         ax.set_ylabel("fault time [s]")
         ax.set_title(f"{controllers[j]} ({infos[i]})", fontsize=9)
     fig.colorbar(image, ax=axes.ravel().tolist(), label=label)
@@ -135,12 +135,12 @@ def make_figures(df, out_dir: Path, title: str = "") -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for ftype, sub in df.groupby(df["fault_type"].astype(str)):
-        for xcol in ("alpha_deg", "effectiveness"):
+        for xcol in ("rudder_stuck_angle_deg", "effectiveness"):
             if xcol not in sub or sub[xcol].isna().all():
                 continue
             sub_x = sub[sub[xcol].notna() & sub["fault_time"].notna()]
             tag = ftype.replace("+", "_")
-            if xcol == "effectiveness" and "alpha_deg" in sub and sub["alpha_deg"].notna().any():
+            if xcol == "effectiveness" and "rudder_stuck_angle_deg" in sub and sub["rudder_stuck_angle_deg"].notna().any():
                 tag += "_vs_effectiveness"      # a combined fault: one map over alpha, one over effectiveness
             for metric, label, name, recovery in (
                     ("recovery_time_s", "recovery time [s] (x: not recovered)", "recovery_time", True),

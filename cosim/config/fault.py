@@ -1,0 +1,123 @@
+"""A fault, described once: what breaks, when, and how badly.
+
+One :class:`Fault` gives both the plant's fault events (what happens to the vehicle) and the
+controller's oracle events (what a controller with ``fault_info = "oracle"`` is told). One name
+per quantity from the case file to the plant: a fault field is named as the plant FMU's input it
+drives, and the controller's oracle input is that name with the prefix ``fault_``:
+
+==========================  ==========================  =================================  =======
+field                       plant input                 controller oracle input            unit
+==========================  ==========================  =================================  =======
+``rudder_stuck_angle``      ``rudder_stuck_angle`` and  ``fault_rudder_stuck_angle`` and   rad
+                            ``rudder_stuck = true``     ``fault_rudder_stuck = true``
+``rudder_stuck_at_current`` ``rudder_stuck_at_current`` ``fault_rudder_stuck_at_current``  (bool)
+``T1_effectiveness``        ``T1_effectiveness``        ``fault_T1_effectiveness``         1
+``T2_effectiveness``        ``T2_effectiveness``        ``fault_T2_effectiveness``         1
+==========================  ==========================  =================================  =======
+
+In a case file (``[fault]``) or made by a sweep from its axes::
+
+    [fault]
+    time = 1.5                                # [s]
+    rudder_stuck_angle = 0.2617993877991494   # [rad] = 15 deg, the stuck angle alpha of eq. (6)
+
+A rudder stuck at a given angle and at its current angle exclude each other; either may come with
+thruster faults. The angle's range is the rudder's (eq. 6, ``auv_model.parameters``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from auv_model.parameters import TABLE1
+
+__all__ = ["Fault", "PLANT", "CONTROLLER", "ORACLE_PREFIX"]
+
+PLANT = "plant"
+CONTROLLER = "controller"
+ORACLE_PREFIX = "fault_"
+
+
+class Fault(BaseModel):
+    """One fault (possibly several components at once) starting at ``time``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+    time: float = Field(ge=0.0, allow_inf_nan=False, description="[s] when the fault starts")
+    rudder_stuck_angle: Optional[float] = Field(
+        None, ge=TABLE1.delta_R_min, le=TABLE1.delta_R_max, allow_inf_nan=False,
+        description="[rad] the rudder sticks at this angle alpha (eq. 6)")
+    rudder_stuck_at_current: bool = Field(False, description="the rudder freezes at the angle it has at ``time``")
+    T1_effectiveness: Optional[float] = Field(None, ge=0.0, le=1.0, allow_inf_nan=False,
+                                              description="[1] applied T1 = effectiveness * command (0 = dead)")
+    T2_effectiveness: Optional[float] = Field(None, ge=0.0, le=1.0, allow_inf_nan=False,
+                                              description="[1] applied T2 = effectiveness * command (0 = dead)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _ints_are_numbers(cls, data: Any) -> Any:
+        # TOML and JSON write 2 for 2.0; strict mode would refuse an int for a float field
+        if isinstance(data, dict):
+            return {k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v for k, v in data.items()}
+        return data
+
+    @model_validator(mode="after")
+    def _one_rudder_fault(self) -> "Fault":
+        if self.rudder_stuck_angle is not None and self.rudder_stuck_at_current:
+            raise ValueError("rudder_stuck_angle and rudder_stuck_at_current exclude each other (one rudder)")
+        if self.components == ():
+            raise ValueError("names no fault: give rudder_stuck_angle, rudder_stuck_at_current, "
+                             "T1_effectiveness or T2_effectiveness")
+        return self
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        """The fault's parts, as the sweep's ``fault_type`` names them (``rudder_stuck``, ...)."""
+        parts = []
+        if self.rudder_stuck_angle is not None:
+            parts.append("rudder_stuck")
+        if self.rudder_stuck_at_current:
+            parts.append("rudder_stuck_at_current")
+        parts += [f"T{k}_effectiveness" for k in (1, 2) if getattr(self, f"T{k}_effectiveness") is not None]
+        return tuple(parts)
+
+    def plant_values(self) -> list[tuple[str, Any]]:
+        """(plant input, value) pairs that inject the fault, in the order they are applied."""
+        values: list[tuple[str, Any]] = []
+        if self.rudder_stuck_angle is not None:
+            values += [("rudder_stuck_angle", self.rudder_stuck_angle), ("rudder_stuck", True)]
+        if self.rudder_stuck_at_current:
+            values.append(("rudder_stuck_at_current", True))
+        for k in (1, 2):
+            e = getattr(self, f"T{k}_effectiveness")
+            if e is not None:
+                values.append((f"T{k}_effectiveness", e))
+        return values
+
+    def events(self, plant: str = PLANT, controller: Optional[str] = CONTROLLER) -> list[dict[str, Any]]:
+        """The scenario events (OSP scenario format) of the fault: the plant's, then the controller's oracle.
+
+        ``controller`` None: the plant's events only.
+        """
+        values = self.plant_values()
+        events = [{"time": self.time, "model": plant, "variable": v, "action": "override", "value": x}
+                  for v, x in values]
+        if controller is not None:
+            events += [{"time": self.time, "model": controller, "variable": ORACLE_PREFIX + v, "action": "override",
+                        "value": x} for v, x in values]
+        return events
+
+    def describe(self) -> str:
+        """One line for tables and scenario descriptions, in degrees at this edge."""
+        parts = []
+        if self.rudder_stuck_angle is not None:
+            parts.append(f"rudder stuck at {math.degrees(self.rudder_stuck_angle):.6g} deg")
+        if self.rudder_stuck_at_current:
+            parts.append("rudder stuck at its current angle")
+        for k in (1, 2):
+            e = getattr(self, f"T{k}_effectiveness")
+            if e is not None:
+                parts.append(f"T{k} at {e:.6g} effectiveness" if e > 0 else f"T{k} dead")
+        return f"{' and '.join(parts)} at {self.time:.6g} s"

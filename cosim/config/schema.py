@@ -1,0 +1,162 @@
+"""The form of every file a user writes (case TOML, scenario JSON, sweep TOML), as pydantic models.
+
+Why pydantic: the files are nested tables with typed, ranged fields; pydantic checks all of them at
+once, reports *every* problem with its location (not the first one), and the models double as the
+documentation of the format. :func:`check` turns its errors into one message per problem, each
+naming the file, the section and the key: ``case1.toml: [fmus.plant] fmu: ...``.
+
+Checks that need more than the file (does an FMU exist, is a variable an input of that FMU) are
+made after this, by :mod:`cosim.config.case` and :mod:`cosim.engine.system`.
+"""
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal, Optional, TypeVar, Union
+
+from pydantic import (BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr, StringConstraints,
+                      ValidationError)
+
+from cosim.config.errors import ConfigError
+from cosim.config.fault import Fault
+
+__all__ = ["check", "Identifier", "ParameterValue", "FmuTable", "ControllerTable", "Figures", "CaseFile",
+           "ScenarioEvent", "ScenarioDefaults", "ScenarioFile", "problems_text"]
+
+Identifier = Annotated[str, StringConstraints(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+ParameterValue = Union[StrictBool, StrictInt, StrictFloat, StrictStr]
+Seconds = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _Form(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# ------------------------------------------------------------------ case file
+class FmuTable(_Form):
+    """``[fmus.<instance>]``: the FMU (a name known to cosim.fmus.builder, or a path) and its parameters."""
+
+    fmu: Optional[StrictStr] = Field(None, min_length=1)
+    parameters: dict[str, ParameterValue] = {}
+
+
+class ControllerTable(_Form):
+    """``[controllers.<name>]``: the FMU put into the controller instance, its label and parameters."""
+
+    fmu: StrictStr = Field(min_length=1)
+    label: Optional[StrictStr] = None
+    parameters: dict[str, ParameterValue] = {}
+
+
+class Figures(_Form):
+    """``[figures]``: the paper's figure numbers, for plot titles."""
+
+    trajectory: Optional[StrictStr] = None
+    heading: Optional[StrictStr] = None
+    errors: Optional[StrictStr] = None
+    efforts: Optional[StrictStr] = None
+    solve_time: Optional[StrictStr] = None
+
+
+class CaseFile(_Form):
+    """A case file (see :mod:`cosim.config.case`)."""
+
+    description: StrictStr
+    paper_section: Union[StrictStr, StrictFloat, StrictInt] = ""
+    stop_time: Seconds = Field(gt=0, description="[s], a whole number of steps")
+    step: Seconds = Field(gt=0, description="communication step h [s]")
+    scenario: Optional[StrictStr] = None
+    coupling: Literal["jacobi", "gauss-seidel"] = "jacobi"
+    connections: list[StrictStr]
+    fault: Optional[Fault] = None
+    fmus: dict[Identifier, FmuTable] = Field(min_length=1)
+    controllers: dict[Identifier, ControllerTable] = Field(min_length=1)
+    figures: Figures = Figures()
+
+
+# ------------------------------------------------------------------ scenario file (OSP libcosim format)
+Action = Literal["override", "bias", "reset"]
+
+
+class ScenarioDefaults(_Form):
+    model: Optional[StrictStr] = None
+    variable: Optional[StrictStr] = None
+    action: Optional[Action] = None
+
+
+class ScenarioEvent(_Form):
+    time: Seconds = Field(ge=0)
+    model: Optional[StrictStr] = None
+    variable: Optional[StrictStr] = None
+    action: Optional[Action] = None
+    value: Any = None
+
+
+class ScenarioFile(_Form):
+    description: StrictStr = ""
+    defaults: ScenarioDefaults = ScenarioDefaults()
+    events: list[ScenarioEvent]
+    end: Optional[Seconds] = Field(None, ge=0)
+
+
+# ------------------------------------------------------------------ errors
+M = TypeVar("M", bound=BaseModel)
+
+
+def _where(loc: tuple, sections: int) -> str:
+    """``("fmus", "plant", "fmu")`` -> ``[fmus.plant] fmu``; list indices as ``events[3]``."""
+    parts: list[str] = []
+    for item in loc:
+        if isinstance(item, int) and parts:
+            parts[-1] += f"[{item}]"
+        else:
+            parts.append(str(item))
+    if len(parts) <= 1 or sections == 0:
+        return " ".join(parts)
+    head, key = parts[:-1], parts[-1]
+    return f"[{'.'.join(head)}] {key}" if sections > 0 else f"{'.'.join(head)}: {key}"
+
+
+def _message(err: dict) -> str:
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        return "unknown key (not part of the format)"
+    if err["type"] == "missing":
+        return "missing (required)"
+    if "input" in err and err["type"] not in ("missing",):
+        value = err["input"]
+        if isinstance(value, (int, float, str, bool)) or value is None:
+            msg = f"{msg} (got {value!r})"
+    return msg
+
+
+def problems_text(where: str, errors: list[str]) -> str:
+    """One problem: ``file: problem``; several: a count, then one per line."""
+    if len(errors) == 1:
+        return f"{where}: {errors[0]}"
+    return f"{where}: {len(errors)} problems:\n" + "\n".join(f"  {e}" for e in errors)
+
+
+def check(model: type[M], data: Any, where: str, error: type[ConfigError] = ConfigError, sections: int = 1) -> M:
+    """Validate ``data`` (decoded TOML/JSON) against ``model``; raise ``error`` listing every problem.
+
+    ``sections``: 1 names TOML tables as ``[fmus.plant] fmu``; -1 names JSON paths as ``events[2]: time``.
+    """
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        errors = []
+        for err in exc.errors(include_url=False):
+            loc = tuple(x for x in err["loc"] if not (isinstance(x, str) and x.startswith("function-")))
+            # a Union reports each alternative (e.g. parameters.x0.bool, .int, ...): keep the key only
+            loc = tuple(x for x in loc if x not in ("bool", "int", "float", "str"))
+            message = _message(err)
+            if loc and loc[-1] == "[key]":   # a table key that is not allowed (an unknown axis, a bad name)
+                loc, message = loc[:-1], f"not an allowed name: {message}"
+            text = f"{_where(loc, sections)}: {message}" if loc else message
+            if text not in errors:
+                errors.append(text)
+        raise error(problems_text(where, errors)) from None
+
+
+def finite(value: float) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
