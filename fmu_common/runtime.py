@@ -143,3 +143,37 @@ def guard_pythonfmu_exit() -> int:
         except Exception:  # noqa: BLE001 - a remedy must never break the FMU
             continue
     return count
+
+
+def script_rerun(script_globals: dict, script_locals: dict) -> bool:
+    """Undo what pythonfmu 0.7 does to an FMU's script at every ``fmi2Instantiate`` (PythonFMU issue 229).
+
+    Call it at the end of the FMU script as ``script_rerun(globals(), locals())``. pythonfmu 0.7
+    imports the script module, then compiles the script again and runs it with the module's dict
+    as globals and a fresh dict as locals, scans that dict for the slave class, takes the class
+    from the module and drops one reference to the module's dict that it never took; it also
+    inserts the resources folder into ``sys.path`` again. With a script that defines its class,
+    the rerun's copy of the class (kept alive by a list pythonfmu never frees) held the missing
+    reference, at ~28 kB per instance. Our scripts only import their class, so nothing new stays
+    alive, and this gives the module's dict the reference pythonfmu will drop, and removes the
+    repeated ``sys.path`` entry. Returns True on a rerun (False on the ordinary import).
+    """
+    if len(sys.path) > 1 and sys.path[0] in sys.path[1:]:
+        entry = sys.path.pop(0)                 # the string pythonfmu inserted just now, again
+        # pythonfmu created it with PyUnicode_FromString and never drops that reference: with our
+        # local name and getrefcount's argument that makes 3; then it is the one, and freed here
+        if sys.getrefcount(entry) == 3:
+            ctypes.pythonapi.Py_DecRef(ctypes.py_object(entry))
+        del entry
+    if script_locals is script_globals:
+        return False
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(script_globals))
+    # pythonfmu only reads the *name* of the slave class from the rerun's dict (and takes the class
+    # itself from the module), but keeps two strings per entry of that class's MRO: show it the
+    # shortest class of the hierarchy under the same name
+    from pythonfmu import Fmi2Slave
+    for name, value in list(script_locals.items()):
+        if isinstance(value, type) and issubclass(value, Fmi2Slave) and value is not Fmi2Slave:
+            mro = value.__mro__
+            script_locals[name] = mro[mro.index(Fmi2Slave) - 1]
+    return True

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import traceback
+import weakref
 from typing import Any, Optional
 from xml.etree.ElementTree import Element, SubElement
 
@@ -39,13 +40,30 @@ _CAUSALITY = {
 _INTERNAL_STATE_KEY = "__internal_state__"
 
 
-class SafeSlave(Fmi2Slave):
+class _SlaveMeta(type(Fmi2Slave)):
+    """Metaclass of our slaves: ``repr(cls)`` returns one stored string.
+
+    pythonfmu 0.7 takes ``repr`` of every class in the slave's MRO at each ``fmi2Instantiate`` and
+    never frees the result (PythonFMU issue 229); a stored string makes that a reference count
+    instead of ~100 bytes per class and instance.
+    """
+
+    def __init__(cls, name, bases, namespace, **kwargs):
+        super().__init__(name, bases, namespace, **kwargs)
+        cls._repr_text = f"<class '{cls.__module__}.{cls.__qualname__}'>"
+
+    def __repr__(cls) -> str:
+        return cls._repr_text
+
+
+class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
     """Base class of every FMU here. Subclasses implement the ``on_*`` hooks, not the callbacks."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._meta: dict[str, dict[str, Any]] = {}
         self._failure: Optional[str] = None
+        self._weak_self = weakref.ref(self)
 
     # ----------------------------------------------------------------- declaration
     def declare(self, name: str, causality: str, start: Any, description: str, unit: str | None = None,
@@ -66,7 +84,11 @@ class SafeSlave(Fmi2Slave):
             kw["variability"] = Fmi2Variability.discrete
         if kind is Real and causality != "output":
             kw["start"] = float(start)
-        self.register_variable(kind(name, **kw))
+        # getter and setter through a weak reference: with pythonfmu's default closures over self every
+        # instance is a reference cycle, freed only by the garbage collector long after fmi2FreeInstance
+        me = self._weak_self
+        self.register_variable(kind(name, getter=lambda: getattr(me(), name),
+                                    setter=lambda value: setattr(me(), name, value), **kw))
         self._meta[name] = {"unit": unit, "min": min, "max": max, "kind": kind.__name__}
 
     def on_exit_initialization(self) -> None:

@@ -1,0 +1,128 @@
+"""AUVPlant.fmu: the 3-DOF AUV of the paper (eqs. 1-13) as an FMI 2.0 co-simulation slave.
+
+Ports (a public contract; SI units, radians):
+    inputs      T1, T2, T3 [N], delta_R_cmd [rad]; d_X, d_Y [N], d_N [N.m] (held over the step);
+                rudder_stuck (Boolean), rudder_stuck_angle [rad];
+                rudder_stuck_at_current (Boolean): the rudder freezes at the angle it has when this
+                becomes true (latched, saved in the FMU state; rudder_stuck takes precedence);
+                T1_effectiveness, T2_effectiveness [1] in [0, 1], default 1: applied thrust =
+                effectiveness * saturated command (0 = dead thruster)
+    parameters  x0, y0, psi0, u0, v0, r0; dist_{X,Y,N}_{amp,omega,phase}; every AUVParameters field
+    outputs     x, y, psi, u, v, r; delta_R (applied rudder angle); tau_X, tau_Y [N], tau_N [N.m]
+
+Integration: RK4 with sub-steps of at most 1 ms; the built-in sinusoidal disturbance is
+evaluated at each RK4 stage, so eqs. (38) and (40) are followed continuously.
+Outputs tau_* are B_tau(u) Theta_applied at the end of the step (after saturation and every fault).
+"""
+try:
+    import numpy as np
+except ImportError as exc:  # named so the host's log says what to install
+    raise ImportError("AUVPlant.fmu needs the Python package 'numpy' in the host's Python") from exc
+
+from pythonfmu import DefaultExperiment
+
+from auv_model import model
+from auv_model.parameters import AUVParameters
+from fmu_common.slave import InputError, SafeSlave
+from fmu_plant.plant import AUVPlantModel, SinusoidalDisturbance
+
+_STATE = ("x", "y", "psi", "u", "v", "r")
+_STATE_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")
+_STATE_TEXT = ("north position x", "east position y", "heading psi (continuous, not wrapped)",
+               "surge speed u", "sway speed v", "yaw rate r")
+_CHANNELS = (("X", "N", "surge force"), ("Y", "N", "sway force"), ("N", "N.m", "yaw moment"))
+
+
+class AUVPlant(SafeSlave):
+    author = "auv-ftmpc-fmu"
+    description = ("REMUS-based cross-rudder AUV, horizontal plane (3-DOF), with rudder-stuck and "
+                   "thruster loss-of-effectiveness faults")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        p = AUVParameters()
+        self.declare("T1", "input", 0.0, "auxiliary lateral thruster #1 command", "N")
+        self.declare("T2", "input", 0.0, "auxiliary lateral thruster #2 command", "N")
+        self.declare("T3", "input", 0.0, "main thruster command", "N")
+        self.declare("delta_R_cmd", "input", 0.0, "vertical rudder angle command", "rad")
+        for ch, unit, text in _CHANNELS:
+            self.declare(f"d_{ch}", "input", 0.0, f"external disturbance, {text}, held over the step", unit)
+        self.declare("rudder_stuck", "input", False, "rudder-stuck fault active (eq. 6)")
+        self.declare("rudder_stuck_angle", "input", 0.0, "angle alpha the rudder is stuck at (eq. 6)",
+                     "rad", min=p.delta_R_min, max=p.delta_R_max)
+        self.declare("rudder_stuck_at_current", "input", False,
+                     "rudder-stuck fault at the angle the rudder has when this becomes true")
+        self.declare("T1_effectiveness", "input", 1.0,
+                     "effectiveness of thruster T1: applied T1 = effectiveness * saturated command (0 = dead)",
+                     "1", min=0.0, max=1.0)
+        self.declare("T2_effectiveness", "input", 1.0,
+                     "effectiveness of thruster T2: applied T2 = effectiveness * saturated command (0 = dead)",
+                     "1", min=0.0, max=1.0)
+        for name, unit, text in zip(_STATE, _STATE_UNITS, _STATE_TEXT):
+            self.declare(f"{name}0", "parameter", 0.0, f"initial {text}", unit)
+        for ch, unit, text in _CHANNELS:
+            self.declare(f"dist_{ch}_amp", "parameter", 0.0, f"built-in sinusoidal disturbance amplitude, {text}", unit)
+            self.declare(f"dist_{ch}_omega", "parameter", 0.0, f"built-in disturbance angular frequency, {text}", "rad/s")
+            self.declare(f"dist_{ch}_phase", "parameter", 0.0, f"built-in disturbance phase, {text}", "rad")
+        for row in AUVParameters.describe():
+            self.declare(row["name"], "parameter", float(row["value"]),
+                         f"{row['description']} [source: {row['source']}]", row["unit"])
+        for name, unit, text in zip(_STATE, _STATE_UNITS, _STATE_TEXT):
+            self.declare(name, "output", 0.0, text, unit)
+        self.declare("delta_R", "output", 0.0, "rudder angle actually applied (measured)", "rad")
+        for ch, unit, text in _CHANNELS:
+            self.declare(f"tau_{ch}", "output", 0.0, f"applied actuator {text} (after saturation and fault)", unit)
+        self._plant = None
+
+    def on_exit_initialization(self):
+        params = AUVParameters(**{row["name"]: getattr(self, row["name"]) for row in AUVParameters.describe()})
+        disturbance = SinusoidalDisturbance(
+            amp=tuple(getattr(self, f"dist_{c}_amp") for c, _, _ in _CHANNELS),
+            omega=tuple(getattr(self, f"dist_{c}_omega") for c, _, _ in _CHANNELS),
+            phase=tuple(getattr(self, f"dist_{c}_phase") for c, _, _ in _CHANNELS))
+        state0 = np.array([getattr(self, f"{n}0") for n in _STATE], dtype=float)
+        self._plant = AUVPlantModel(params=params, state=state0, disturbance=disturbance)
+        for name in ("T1_effectiveness", "T2_effectiveness"):
+            self.check_range(name)
+        self._publish(self._plant.applied_actuators(self._Theta_cmd(), False, 0.0, self._effectiveness()))
+
+    def on_step(self, t, h):
+        if self.rudder_stuck:
+            self.check_range("rudder_stuck_angle")
+        for name in ("T1_effectiveness", "T2_effectiveness"):
+            self.check_range(name)
+        self._plant.latch(bool(self.rudder_stuck_at_current))
+        Theta = self._plant.applied_actuators(self._Theta_cmd(), bool(self.rudder_stuck), self.rudder_stuck_angle,
+                                              self._effectiveness(), bool(self.rudder_stuck_at_current))
+        self._plant.step(t, h, Theta, np.array([self.d_X, self.d_Y, self.d_N]))
+        self._publish(Theta)
+
+    def _effectiveness(self):
+        return float(self.T1_effectiveness), float(self.T2_effectiveness)
+
+    def _Theta_cmd(self):
+        return np.array([self.T1, self.T2, self.T3, self.delta_R_cmd], dtype=float)
+
+    def _publish(self, Theta_applied):
+        for name, value in zip(_STATE, self._plant.state):
+            setattr(self, name, float(value))
+        self.delta_R = float(Theta_applied[3])
+        tau = model.tau_from_Theta(self._plant.state[3], Theta_applied, self._plant.params)
+        self.tau_X, self.tau_Y, self.tau_N = (float(v) for v in tau)
+
+    def internal_state(self):
+        if self._plant is None:
+            return {}
+        return {"state": [float(v) for v in self._plant.state], "rudder_applied": self._plant.rudder_applied,
+                "rudder_latched": self._plant.rudder_latched}
+
+    def restore_internal_state(self, state):
+        if self._plant is not None and "state" in state:
+            self._plant.state = np.array(state["state"], dtype=float)
+            self._plant.rudder_applied = float(state.get("rudder_applied", 0.0))
+            latched = state.get("rudder_latched")
+            self._plant.rudder_latched = None if latched is None else float(latched)
+
+
+__all__ = ["AUVPlant", "InputError"]
