@@ -19,6 +19,7 @@ clean), and internal state (integrator, latches, warm starts) in the FMU state.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import traceback
 import weakref
@@ -64,15 +65,26 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
         self._meta: dict[str, dict[str, Any]] = {}
         self._failure: Optional[str] = None
         self._weak_self = weakref.ref(self)
+        self._checked: Optional[tuple[str, ...]] = None
+        self._real_outputs: tuple[str, ...] = ()
 
     # ----------------------------------------------------------------- declaration
     def declare(self, name: str, causality: str, start: Any, description: str, unit: str | None = None,
-                min: float | None = None, max: float | None = None, tunable: bool = False) -> None:
+                min: float | None = None, max: float | None = None, tunable: bool = False,
+                limit: float | None = None) -> None:
         """Register variable ``name`` (stored as the attribute of that name) with its metadata.
 
         The type follows ``start``: bool -> Boolean, int -> Integer, float -> Real, str -> String.
         Parameters are fixed unless ``tunable``; outputs are calculated (listed in InitialUnknowns).
+        ``min``/``max`` go into modelDescription.xml. An input or parameter without them gets the
+        plausibility limit ``|value| <= limit`` (default: :data:`PLAUSIBLE` by unit), stated in its
+        description. Out-of-range or non-finite values are refused (see :meth:`refusal`).
         """
+        if causality in ("input", "parameter") and isinstance(start, float) and min is None and max is None:
+            limit = PLAUSIBLE.get(unit, PLAUSIBLE_DEFAULT) if limit is None else limit
+            description = f"{description} (refused beyond +-{limit:g}{' ' + unit if unit and unit != '1' else ''})"
+        else:
+            limit = None
         setattr(self, name, start)
         kw: dict[str, Any] = {"causality": _CAUSALITY[causality], "description": description}
         if causality == "parameter":
@@ -89,7 +101,19 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
         me = self._weak_self
         self.register_variable(kind(name, getter=lambda: getattr(me(), name),
                                     setter=lambda value: setattr(me(), name, value), **kw))
-        self._meta[name] = {"unit": unit, "min": min, "max": max, "kind": kind.__name__}
+        self._meta[name] = {"unit": unit, "min": min, "max": max, "kind": kind.__name__, "limit": limit,
+                            "causality": causality}
+
+    def declare_settings(self, settings_cls, prefix: str = "", skip: tuple[str, ...] = ()) -> None:
+        """Declare one parameter per FMU setting of the dataclass ``settings_cls``
+        (``fmu_controller.settings.setting``): name, default, doc, unit and range come from the field."""
+        from fmu_controller.settings import setting_rows   # noqa: PLC0415 - bundled with every FMU
+        for row in setting_rows(settings_cls):
+            if row["name"] in skip:
+                continue
+            default = row["default"]
+            self.declare(row["name"], "parameter", default if isinstance(default, (bool, int, str)) else float(default),
+                         prefix + row["doc"], row["unit"], min=row["min"], max=row["max"])
 
     def on_exit_initialization(self) -> None:
         """Validate parameters and set up; raise ValueError with a message on bad input."""
@@ -139,10 +163,42 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
 
     def check_range(self, name: str) -> None:
         """Raise InputError if variable ``name`` lies outside its declared [min, max]."""
+        reason = self.refusal(name)
+        if reason is not None:
+            raise InputError(reason)
+
+    def refusal(self, name: str, finite_only: bool = False) -> Optional[str]:
+        """Why the value of ``name`` is refused (not finite, outside [min, max] or beyond its
+        plausibility limit), or None when it is acceptable."""
         meta, value = self._meta[name], getattr(self, name)
+        if meta["kind"] not in ("Real", "Integer"):
+            return None
+        unit = f" {meta['unit']}" if meta["unit"] and meta["unit"] != "1" else ""
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return f"{name} = {value!r} is not finite"
+        if finite_only:
+            return None
         lo, hi = meta["min"], meta["max"]
         if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise InputError(f"{name} = {value!r} is outside its range [{lo}, {hi}] {meta['unit'] or ''}")
+            return f"{name} = {value!r} is outside its range [{lo}, {hi}]{unit}"
+        limit = meta["limit"]
+        if limit is not None and abs(value) > limit:
+            return f"{name} = {value!r} is beyond its plausibility limit +-{limit:g}{unit}"
+        return None
+
+    def first_refused(self, causality: str, names: Optional[tuple[str, ...]] = None) -> Optional[str]:
+        """The reason of the first refused Real/Integer variable of this causality (None: all acceptable)."""
+        for name, meta in self._meta.items():
+            if meta["causality"] == causality and (names is None or name in names):
+                reason = self.refusal(name)
+                if reason is not None:
+                    return reason
+        return None
+
+    def unchecked_inputs(self) -> tuple[str, ...]:
+        """Inputs whose range the subclass checks itself, when they matter (e.g. a fault angle that
+        is read only while the fault is on); their finiteness is always checked."""
+        return ()
 
     def _latch(self, where: str, exc: BaseException) -> None:
         self._failure = f"{where} failed: {exc}"
@@ -151,24 +207,51 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
     # ----------------------------------------------------------------- FMI callbacks
     def exit_initialization_mode(self):
         try:
-            name = self.first_nonfinite("parameter") or self.first_nonfinite("input")
-            if name is not None:
-                raise ValueError(f"{name} = {getattr(self, name)!r} is not finite")
+            reason = self.first_refused("parameter") or self._input_refusal()
+            if reason is not None:
+                raise ValueError(reason)
             self.on_exit_initialization()
-        except Exception as exc:  # noqa: BLE001 - must not reach pythonfmu
+            name = self._first_nonfinite_output()
+            if name is not None:
+                raise ValueError(f"output {name} = {getattr(self, name)!r} is not finite")
+        except Exception as exc:  # noqa: BLE001 - must not reach pythonfmu unprepared
             self._latch("initialisation", exc)
         # after the law's libraries are loaded: see fmu_common.runtime (pythonfmu 0.7's exit-time defect)
         guard_pythonfmu_exit()
+        if self._failure is not None:
+            raise_initialisation_failure(self, self._failure.removeprefix("initialisation failed: "))
+
+    def _input_refusal(self) -> Optional[str]:
+        if self._checked is None:
+            skip = self.unchecked_inputs()
+            self._checked = tuple((n, n in skip) for n, m in self._meta.items()
+                                  if m["causality"] == "input" and m["kind"] in ("Real", "Integer"))
+            self._real_outputs = tuple(n for n, m in self._meta.items() if m["causality"] == "output"
+                                       and m["kind"] == "Real")
+        for name, finite_only in self._checked:
+            reason = self.refusal(name, finite_only)
+            if reason is not None:
+                return f"input {reason}"
+        return None
+
+    def _first_nonfinite_output(self) -> Optional[str]:
+        for name in self._real_outputs:
+            if not math.isfinite(getattr(self, name)):
+                return name
+        return None
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._failure is not None:
             self.error(f"step at t = {current_time} refused: instance failed earlier ({self._failure})")
             return False
         try:
-            name = self.first_nonfinite("input")
-            if name is not None:
-                raise InputError(f"input {name} = {getattr(self, name)!r} is not finite")
+            reason = self._input_refusal()
+            if reason is not None:
+                raise InputError(reason)
             self.on_step(current_time, step_size)
+            name = self._first_nonfinite_output()
+            if name is not None:
+                raise FloatingPointError(f"output {name} = {getattr(self, name)!r} is not finite")
             return True
         except InputError as exc:
             self.error(f"step at t = {current_time} refused, state unchanged: {exc}")
@@ -255,6 +338,9 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
     # ----------------------------------------------------------------- model description
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu's signature
         root = super().to_xml(model_options)
+        cosim = root.find("CoSimulation")
+        for flag, value in CAPABILITIES.items():
+            cosim.set(flag, value)
         units = sorted({m["unit"] for m in self._meta.values() if m["unit"]})
         if units:
             unit_defs = Element("UnitDefinitions")
@@ -277,6 +363,56 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
             for unknown in outputs:
                 SubElement(initial, "Unknown", index=unknown.get("index"))
         return root
+
+
+CAPABILITIES = {
+    "canGetAndSetFMUstate": "true",          # _get_fmu_state/_set_fmu_state, internal state included
+    "canSerializeFMUstate": "true",          # pythonfmu's JSON (de)serialisation of that state; round-trips exactly
+    "canHandleVariableCommunicationStepSize": "true",
+    "canInterpolateInputs": "false",
+    "canRunAsynchronuously": "false",
+    "canBeInstantiatedOnlyOncePerProcess": "false",
+    "canNotUseMemoryManagementFunctions": "true",   # pythonfmu allocates with new/malloc, not the host's
+    "providesDirectionalDerivative": "false",
+}
+"""The CoSimulation capability flags, written over whatever the builder was told (tests check each)."""
+
+PLAUSIBLE = {"m": 1e6, "m/s": 100.0, "rad/s": 100.0, "rad": 1e6, "N": 1e5, "N.m": 1e5, "s": 1e6}
+"""Plausibility limits |value| <= limit of inputs and Real parameters that declare no [min, max],
+by unit: positions 1000 km, speeds 100 m/s, rates 100 rad/s, angles 1e6 rad (continuous headings),
+forces and moments 1e5 N / N.m (500 times the largest actuator force), times 1e6 s."""
+PLAUSIBLE_DEFAULT = 1e9
+"""Limit for any other unit (weights, gains, masses, coefficients)."""
+
+
+class InitialisationError(RuntimeError):
+    """Raised to pythonfmu from ``exit_initialization_mode``: the host gets a non-OK status.
+
+    pythonfmu logs ``repr`` of it: the plain text, so that the reason reads as written."""
+
+    def __repr__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+def raise_initialisation_failure(slave: Fmi2Slave, reason: str) -> None:
+    """Make ``fmi2ExitInitializationMode`` return a non-OK status with ``reason`` in the log.
+
+    pythonfmu 0.7 ignores the value ``exit_initialization_mode`` returns; only an exception gives a
+    status, and it is ``fmi2Fatal`` (its C++ turns every Python exception into ``cppfmu::FatalError``;
+    there is no way to ``fmi2Error`` from Python). Its handler also drops one reference to the
+    instance, to its class and to its log queue, and drops them again at ``fmi2FreeInstance``: one
+    reference to each is taken here first, so the instance stays valid (later calls are answered,
+    steps refused with the reason) and is freed exactly once, at ``fmi2FreeInstance``.
+    """
+    # Messages still queued are flushed by that handler with the exception pending, which makes it
+    # report "unknown error" instead of the reason: they go into the exception's text instead (the
+    # reason first), and the host logs that text with status fmi2Fatal.
+    queued = [m.msg.replace("%%", "%") for m in slave.log_queue if m.status != Fmi2Status.ok]
+    slave.log_queue.clear()
+    for obj in (slave, type(slave), slave.log_queue):
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+    text = "\n".join([f"[{slave.instance_name}] initialisation failed: {reason}"] + queued)
+    raise InitialisationError(text.replace("%", "%%"))   # the host formats it as printf text too
 
 
 class InputError(ValueError):

@@ -39,11 +39,15 @@ import math
 import time
 from typing import Any
 
-from auv_model.parameters import AUVParameters
+from auv_model.parameters import TABLE1, AUVParameters
 from fmu_common.slave import InputError, SafeSlave
 from fmu_controller.detection import RudderStuckDetector
+from fmu_controller.settings import ControllerSettings
 from fmu_controller.signals import FaultInfo, Measurement
 from fmu_controller.supervisor import Supervisor
+
+RUDDER_SENSOR_TOL = 1e-6
+"""A measured rudder angle more than this outside [delta_R_min, delta_R_max] [rad] is a sensor fault."""
 
 _MEAS = (("x", "m", "north position"), ("y", "m", "east position"), ("psi", "rad", "heading (continuous)"),
          ("u", "m/s", "surge speed"), ("v", "m/s", "sway speed"), ("r", "rad/s", "yaw rate"),
@@ -60,25 +64,14 @@ class ControllerSlave(SafeSlave):
             self.declare(name, "input", 0.0, text, unit)
         self.declare("fault_rudder_stuck", "input", False, "oracle: rudder is stuck (fault_info = oracle)")
         self.declare("fault_rudder_angle", "input", 0.0, "oracle: stuck rudder angle alpha (fault_info = oracle)",
-                     "rad", min=-math.pi / 6, max=math.pi / 6)
+                     "rad", min=TABLE1.delta_R_min, max=TABLE1.delta_R_max)
         self.declare("fault_rudder_stuck_at_current", "input", False,
                      "oracle: the rudder froze at its measured angle when this became true (fault_info = oracle)")
         for k in (1, 2):
             self.declare(f"fault_T{k}_effectiveness", "input", 1.0,
                          f"oracle: effectiveness of thruster T{k} in [0, 1], 0 = dead (fault_info = oracle)",
                          "1", min=0.0, max=1.0)
-        self.declare("Tm", "parameter", 50.0, "constant main-thruster force T3 = Tm (eq. 7)", "N", min=0.0, max=150.0)
-        self.declare("horizon", "parameter", 10, "prediction horizon N (steps)")
-        self.declare("sample_time", "parameter", 0.01, "controller sampling period T", "s")
-        self.declare("fault_tolerant", "parameter", True,
-                     "reconfigure on a rudder fault (false: conventional controller that never does)")
-        self.declare("fault_info", "parameter", "detect",
-                     "where fault knowledge comes from: 'detect' (residual detector) or 'oracle' (inputs)")
-        self.declare("detect_threshold", "parameter", math.radians(0.25),
-                     "rudder-angle residual threshold of the detector", "rad")
-        self.declare("detect_persistence", "parameter", 3, "consecutive samples above threshold to declare a fault")
-        for ch, unit, amp in (("X", "N", 0.5), ("Y", "N", 0.3), ("N", "N.m", 0.5)):
-            self.declare(f"d_bar_{ch}", "parameter", amp, f"disturbance bound |d_{ch}| <= d_bar_{ch}", unit)
+        self.declare_settings(ControllerSettings)
         self.declare_law_parameters()
         for row in AUVParameters.describe():  # the prediction model's parameters, named as the plant's
             self.declare(row["name"], "parameter", float(row["value"]),
@@ -94,7 +87,11 @@ class ControllerSlave(SafeSlave):
                      "or the demand beyond the actuators for long")
         self.declare("fault_detected", "output", False, "a rudder-stuck fault is known to the controller")
         self.declare("fault_angle_est", "output", 0.0, "estimated (or oracle) stuck rudder angle", "rad")
+        self.declare("rudder_sensor_fault", "output", False,
+                     f"delta_R_meas lies outside the rudder range [delta_R_min, delta_R_max] (+-{RUDDER_SENSOR_TOL:g} rad):"
+                     " a sensor fault, not a stuck rudder; the last valid measurement is used meanwhile")
         self._supervisor = None
+        self._rudder_range = (-math.inf, math.inf)
 
     # -------------------------------------------------------------- for subclasses
     def declare_law_parameters(self) -> None:
@@ -108,6 +105,12 @@ class ControllerSlave(SafeSlave):
         """The AUV parameters the law predicts with (the FMU's model parameters; Table 1 by default)."""
         return AUVParameters(**{row["name"]: float(getattr(self, row["name"])) for row in AUVParameters.describe()})
 
+    def unchecked_inputs(self):
+        # read only with fault_info = "oracle" (and the angle only while the rudder is stuck): range
+        # checked in on_step when they are read; delta_R_meas: a value outside the rudder range is a
+        # sensor fault (flagged), not a refused input
+        return ("fault_rudder_angle", "fault_T1_effectiveness", "fault_T2_effectiveness")
+
     # -------------------------------------------------------------- FMI hooks
     def on_exit_initialization(self):
         if self.fault_info not in ("detect", "oracle"):
@@ -116,7 +119,10 @@ class ControllerSlave(SafeSlave):
             raise ValueError(f"sample_time = {self.sample_time} must be > 0")
         if self.horizon < 1:
             raise ValueError(f"horizon = {self.horizon} must be >= 1")
-        detector = RudderStuckDetector(threshold=self.detect_threshold, persistence=int(self.detect_persistence))
+        params = self.model_parameters()
+        self._rudder_range = (params.delta_R_min - RUDDER_SENSOR_TOL, params.delta_R_max + RUDDER_SENSOR_TOL)
+        detector = RudderStuckDetector(delta_min=params.delta_R_min, delta_max=params.delta_R_max,
+                                       threshold=self.detect_threshold, persistence=int(self.detect_persistence))
         self._supervisor = Supervisor(self.make_law(), self.fault_info, bool(self.fault_tolerant), detector)
         self.T3 = float(self.Tm)
 
@@ -135,11 +141,21 @@ class ControllerSlave(SafeSlave):
 
     def _sample(self, t: float) -> None:
         start = time.perf_counter()
+        lo, hi = self._rudder_range
+        rudder_valid = lo <= self.delta_R_meas <= hi
+        if rudder_valid == self.rudder_sensor_fault:      # the sensor fault starts or ends
+            if rudder_valid:
+                self.info(f"t = {t}: delta_R_meas = {self.delta_R_meas!r} rad is valid again; rudder sensor fault cleared")
+            else:
+                self.warning(f"t = {t}: rudder sensor fault: delta_R_meas = {self.delta_R_meas!r} rad lies outside "
+                             f"[{lo:.6g}, {hi:.6g}] rad; not used (the last valid measurement is), not taken as a "
+                             f"stuck rudder")
+            self.rudder_sensor_fault = not rudder_valid
         meas = Measurement(t, self.x, self.y, self.psi, self.u, self.v, self.r, self.delta_R_meas)
         oracle = FaultInfo(bool(self.fault_rudder_stuck), float(self.fault_rudder_angle),
                            float(self.fault_T1_effectiveness), float(self.fault_T2_effectiveness),
                            bool(self.fault_rudder_stuck_at_current))
-        cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle)
+        cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle, rudder_valid=rudder_valid)
         self.fault_detected = known.rudder_stuck
         self.fault_angle_est = known.alpha if known.rudder_stuck else 0.0
         self.T1, self.T2, self.T3, self.delta_R_cmd = cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd

@@ -22,11 +22,16 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from auv_model.parameters import TABLE1
+
 
 @dataclass
 class RudderStuckDetector:
-    delta_min: float = -math.pi / 6
-    delta_max: float = math.pi / 6
+    """``delta_min``/``delta_max``: the rudder range [rad] (the model's ``delta_R_min``/``delta_R_max``;
+    the controller FMUs pass their model parameters' values)."""
+
+    delta_min: float = TABLE1.delta_R_min
+    delta_max: float = TABLE1.delta_R_max
     threshold: float = math.radians(0.25)
     persistence: int = 3
     history: int = 2

@@ -58,6 +58,7 @@ from auv_model.parameters import AUVParameters, TABLE1
 from fmu_controller.lateral import FAULT_INPUTS, HEALTHY_INPUTS, LateralModel, steady_surge_speed
 from fmu_controller.signals import (STATUS_FALLBACK, STATUS_NOT_CONTROLLABLE, STATUS_SOLVED, Command, FaultInfo,
                                     Measurement)
+from fmu_controller.settings import MPCSettings
 from fmu_controller.tube import Tube, make_tube
 
 DEAD_EFFECTIVENESS = 0.01
@@ -65,59 +66,6 @@ DEAD_EFFECTIVENESS = 0.01
 EFFECTIVENESS_RESOLUTION = 1e-3
 """Known effectiveness is rounded to this before use, so a mode is built once per fault, not per sample."""
 _INPUT_NAMES = {0: "T1", 1: "T2", 3: "delta_R"}
-
-
-@dataclass(frozen=True)
-class MPCSettings:
-    """Tuning of the (FT)MPC. Weights follow Bryson's rule (1 / acceptable value^2)."""
-
-    horizon: int = 10
-    """prediction horizon N [steps]"""
-    sample_time: float = 0.01
-    """sampling period T [s]"""
-    T_m: float = 50.0
-    """constant main-thruster force T3 = Tm [N]"""
-    q_psi: float = 1.0 / math.radians(1.0) ** 2
-    """heading-error weight [1/rad^2]: 1 deg acceptable"""
-    q_v: float = 1.0 / 0.5 ** 2
-    """sway-speed weight [s^2/m^2]: 0.5 m/s acceptable"""
-    q_r: float = 1.0 / math.radians(5.0) ** 2
-    """yaw-rate weight [s^2/rad^2]: 5 deg/s acceptable"""
-    r_Y: float = 1.0 / 100.0 ** 2
-    """sway-force weight of R (eq. 24) [1/N^2]: 100 N acceptable"""
-    r_N: float = 1.0 / 67.0 ** 2
-    """yaw-moment weight of R (eq. 24) [1/(N m)^2]: the thrusters' full moment 2 L T_max"""
-    rho_Theta: float = 0.01
-    """scale of the Bryson weight on each actuator (fraction of its range), for a unique split"""
-    rho_terminal: float = 1e6
-    """quadratic penalty on the terminal-set slack"""
-    d_bar: tuple[float, float, float] = (0.5, 0.3, 0.5)
-    """disturbance bound per channel [N, N, N m] (eq. 3)"""
-    moves: int = 10
-    """free input moves over the horizon (move blocking; each held ceil(N / moves) steps)"""
-    delay_compensation: bool = True
-    """plan from the state predicted one sample ahead with the command on its way (loop timing)"""
-    relin_tol: tuple[float, float, float] = (0.05, 0.02, 0.01)
-    """re-linearise when u [m/s], v [m/s] or r [rad/s] moved more than this since the last time"""
-    solver: str = "daqp"
-    """CasADi conic plugin (dense QP solver)"""
-    max_iter: int = 1000
-    """QP iteration (working-set recalculation) limit"""
-    sat_alarm_time: float = 3.0
-    """status 2 when the yaw moment of the optimised inputs has been at its limit for longer than this [s] ...
-    Checked only with a known thruster fault: with the paper's rudder-only faults (modes "healthy" and
-    "fault") the thrusters' 67 N m exceed any stuck rudder's moment at the cases' speeds, and a
-    saturated turn (up to 7.5 s in case 3's LOS turns) is not a loss of controllability."""
-    sat_band: float = math.radians(1.0)
-    """... while |e_psi| is above this [rad] and has not decreased by a tenth of it over that time"""
-
-    def __post_init__(self):
-        if self.horizon < 1 or not self.sample_time > 0:
-            raise ValueError(f"horizon must be >= 1 and sample_time > 0 (got {self.horizon}, {self.sample_time})")
-        if min(self.q_psi, self.q_v, self.q_r, self.r_Y, self.r_N, self.rho_Theta) <= 0:
-            raise ValueError("all MPC weights must be > 0")
-        if any(d < 0 for d in self.d_bar):
-            raise ValueError(f"disturbance bounds must be >= 0, got {self.d_bar}")
 
 
 @dataclass

@@ -17,9 +17,8 @@ except ImportError as exc:
 from pythonfmu import DefaultExperiment
 
 from fmu_controller.controller_slave import ControllerSlave
-from fmu_controller.ftmpc import MPCSettings, TubeMPC
-
-_DEFAULTS = MPCSettings()
+from fmu_controller.ftmpc import TubeMPC
+from fmu_controller.settings import MPCSettings
 
 
 class FTMPC(ControllerSlave):
@@ -28,19 +27,7 @@ class FTMPC(ControllerSlave):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
 
     def declare_law_parameters(self):
-        self.declare("q_psi", "parameter", _DEFAULTS.q_psi, "heading-error weight of Q (eq. 24)", "1/rad2")
-        self.declare("q_v", "parameter", _DEFAULTS.q_v, "sway-speed weight of Q (eq. 24)", "s2/m2")
-        self.declare("q_r", "parameter", _DEFAULTS.q_r, "yaw-rate weight of Q (eq. 24)", "s2/rad2")
-        self.declare("r_Y", "parameter", _DEFAULTS.r_Y, "sway-force weight of R (eq. 24)", "1/N2")
-        self.declare("r_N", "parameter", _DEFAULTS.r_N, "yaw-moment weight of R (eq. 24)", "1/(N.m)2")
-        self.declare("rho_Theta", "parameter", _DEFAULTS.rho_Theta,
-                     "scale of the per-actuator Bryson weight (unique thruster/rudder split)")
-        self.declare("moves", "parameter", _DEFAULTS.moves, "free input moves over the horizon (move blocking)")
-        self.declare("solver", "parameter", _DEFAULTS.solver, "CasADi conic plugin: daqp, qpoases or osqp")
-        self.declare("max_iter", "parameter", _DEFAULTS.max_iter, "QP solver iteration limit")
-        self.declare("delay_compensation", "parameter", _DEFAULTS.delay_compensation,
-                     "plan from the state predicted one sample ahead with the command on its way "
-                     "(true for Jacobi coupling; false when the plant's fresh outputs arrive first)")
+        self.declare_settings(MPCSettings)
 
     def make_law(self):
         if self.solver not in ("daqp", "qpoases", "osqp"):
@@ -53,6 +40,9 @@ class FTMPC(ControllerSlave):
                                delay_compensation=bool(self.delay_compensation))
         law = TubeMPC(settings, self.model_parameters())
         for name, mode in law.modes.items():
+            if mode.tube is None:
+                raise ValueError(f"the tube of mode {name!r} could not be built with these settings"
+                                 f"{': ' + mode.reason if mode.reason else ''}")
             self.info(f"tube ({name}): tightened input bounds {mode.tube.lb.round(3).tolist()} .. "
                       f"{mode.tube.ub.round(3).tolist()}, S_K box {mode.tube.s_bar.tolist()}, eps {mode.tube.eps:.4g}")
         return law

@@ -5,7 +5,7 @@ Shared by every controller FMU (``controller_slave``) and by in-process closed l
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from fmu_controller.detection import RudderStuckDetector
 from fmu_controller.signals import Command, FaultInfo, Measurement
@@ -29,13 +29,22 @@ class Supervisor:
     fault_tolerant: bool = True
     detector: RudderStuckDetector = field(default_factory=RudderStuckDetector)
     oracle_latched_alpha: float | None = None
+    last_valid_rudder: float = 0.0
 
     def __post_init__(self):
         if self.fault_info not in ("detect", "oracle"):
             raise ValueError(f"fault_info = {self.fault_info!r}; use 'detect' or 'oracle'")
 
-    def sample(self, meas: Measurement, psi_ref: float, oracle: FaultInfo = FaultInfo()) -> tuple[Command, FaultInfo]:
-        detected = self.detector.update(meas.t, meas.delta_R_meas)
+    def sample(self, meas: Measurement, psi_ref: float, oracle: FaultInfo = FaultInfo(),
+               rudder_valid: bool = True) -> tuple[Command, FaultInfo]:
+        """One sample. ``rudder_valid`` False (a rudder sensor fault): the measured angle is replaced
+        by the last valid one and not fed to the detector."""
+        if rudder_valid:
+            self.last_valid_rudder = float(meas.delta_R_meas)
+            detected = self.detector.update(meas.t, meas.delta_R_meas)
+        else:
+            meas = replace(meas, delta_R_meas=self.last_valid_rudder)
+            detected = self.detector.detected
         if self.fault_info == "oracle":
             known = self._oracle(meas, oracle)
         else:
@@ -56,9 +65,10 @@ class Supervisor:
 
     def to_dict(self) -> dict:
         return {"detector": self.detector.to_dict(), "law": self.law.to_dict(),
-                "oracle_latched_alpha": self.oracle_latched_alpha}
+                "oracle_latched_alpha": self.oracle_latched_alpha, "last_valid_rudder": self.last_valid_rudder}
 
     def load(self, d: dict) -> None:
         self.detector.load(d["detector"])
         self.law.load(d["law"])
         self.oracle_latched_alpha = d.get("oracle_latched_alpha")
+        self.last_valid_rudder = float(d.get("last_valid_rudder", 0.0))

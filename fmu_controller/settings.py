@@ -1,0 +1,129 @@
+"""Controller settings: each setting is declared once, with its doc, unit and range.
+
+A setting is a dataclass field made with :func:`setting`; its metadata carries ``doc``, ``unit``,
+``min``, ``max`` and ``fmu`` (the FMU variable's name, or None when the setting is not an FMU
+parameter). The controller FMUs generate their parameters, with min/max in modelDescription.xml,
+from these fields (``fmu_common.slave.SafeSlave.declare_settings``), so a master can refuse
+``horizon = 0`` or ``Tm = 225`` from the model description before a run, and the FMU refuses them
+at initialisation with the same range.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any
+
+__all__ = ["setting", "setting_rows", "ControllerSettings", "MPCSettings", "WEIGHT_MAX"]
+
+WEIGHT_MAX = 1e12
+"""Largest weight accepted (a weight of 1e300 overflows the QP's matrices)."""
+
+
+def setting(default: Any, doc: str, unit: str | None = None, min: float | None = None,  # noqa: A002
+            max: float | None = None, fmu: str | None | type(MISSING) = MISSING) -> Any:  # noqa: A002
+    """A dataclass field carrying its doc, unit, range and FMU name (default: the field's name)."""
+    meta = {"doc": doc, "unit": unit, "min": min, "max": max, "fmu": fmu}
+    if isinstance(default, (tuple, list, dict)):
+        return field(default_factory=lambda: default, metadata=meta) if not isinstance(default, tuple) \
+            else field(default=default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def setting_rows(cls) -> list[dict[str, Any]]:
+    """One row per FMU setting of dataclass ``cls``: field, name, default, doc, unit, min, max."""
+    rows = []
+    for f in fields(cls):
+        if "doc" not in f.metadata:
+            continue
+        name = f.name if f.metadata["fmu"] is MISSING else f.metadata["fmu"]
+        if name is None:
+            continue
+        rows.append({"field": f.name, "name": name, "default": f.default, **{k: f.metadata[k]
+                     for k in ("doc", "unit", "min", "max")}})
+    return rows
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Settings every controller FMU has (FTMPC.fmu, BFTC.fmu)."""
+
+    Tm: float = setting(50.0, "constant main-thruster force T3 = Tm (eq. 7)", "N", 0.0, 150.0)
+    horizon: int = setting(10, "prediction horizon N (steps)", min=1, max=1000)
+    sample_time: float = setting(0.01, "controller sampling period T", "s", 1e-6, 10.0)
+    fault_tolerant: bool = setting(True, "reconfigure on a rudder fault (false: conventional controller that never does)")
+    fault_info: str = setting("detect", "where fault knowledge comes from: 'detect' (residual detector) or 'oracle' (inputs)")
+    detect_threshold: float = setting(math.radians(0.25), "rudder-angle residual threshold of the detector", "rad",
+                                      1e-9, math.pi)
+    detect_persistence: int = setting(3, "consecutive samples above threshold to declare a fault", min=1, max=100000)
+    d_bar_X: float = setting(0.5, "disturbance bound |d_X| <= d_bar_X", "N", 0.0, 1e4)
+    d_bar_Y: float = setting(0.3, "disturbance bound |d_Y| <= d_bar_Y", "N", 0.0, 1e4)
+    d_bar_N: float = setting(0.5, "disturbance bound |d_N| <= d_bar_N", "N.m", 0.0, 1e4)
+
+    def __post_init__(self):
+        for row in setting_rows(type(self)):
+            value = getattr(self, row["field"])
+            if isinstance(value, bool) or isinstance(value, str):
+                continue
+            if not math.isfinite(value) or (row["min"] is not None and value < row["min"]) \
+                    or (row["max"] is not None and value > row["max"]):
+                raise ValueError(f"{row['name']} = {value!r} is outside its range [{row['min']}, {row['max']}]")
+        if self.fault_info not in ("detect", "oracle"):
+            raise ValueError(f"fault_info = {self.fault_info!r}; use 'detect' or 'oracle'")
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Tuning of the (FT)MPC. Weights follow Bryson's rule (1 / acceptable value^2).
+
+    Fields with ``fmu=None`` are not FTMPC.fmu parameters (``horizon``, ``sample_time``, ``T_m`` and
+    ``d_bar`` come from :class:`ControllerSettings`; the others are fixed).
+    """
+
+    horizon: int = setting(10, "prediction horizon N [steps]", min=1, fmu=None)
+    sample_time: float = setting(0.01, "sampling period T [s]", "s", fmu=None)
+    T_m: float = setting(50.0, "constant main-thruster force T3 = Tm [N]", "N", 0.0, 150.0, fmu=None)
+    q_psi: float = setting(1.0 / math.radians(1.0) ** 2, "heading-error weight of Q (eq. 24)", "1/rad2",
+                           0.0, WEIGHT_MAX)
+    """heading-error weight [1/rad^2]: 1 deg acceptable"""
+    q_v: float = setting(1.0 / 0.5 ** 2, "sway-speed weight of Q (eq. 24)", "s2/m2", 0.0, WEIGHT_MAX)
+    """sway-speed weight [s^2/m^2]: 0.5 m/s acceptable"""
+    q_r: float = setting(1.0 / math.radians(5.0) ** 2, "yaw-rate weight of Q (eq. 24)", "s2/rad2", 0.0, WEIGHT_MAX)
+    """yaw-rate weight [s^2/rad^2]: 5 deg/s acceptable"""
+    r_Y: float = setting(1.0 / 100.0 ** 2, "sway-force weight of R (eq. 24)", "1/N2", 0.0, WEIGHT_MAX)
+    """sway-force weight of R (eq. 24) [1/N^2]: 100 N acceptable"""
+    r_N: float = setting(1.0 / 67.0 ** 2, "yaw-moment weight of R (eq. 24)", "1/(N.m)2", 0.0, WEIGHT_MAX)
+    """yaw-moment weight of R (eq. 24) [1/(N m)^2]: the thrusters' full moment 2 L T_max"""
+    rho_Theta: float = setting(0.01, "scale of the per-actuator Bryson weight (unique thruster/rudder split)",
+                               min=0.0, max=WEIGHT_MAX)
+    """scale of the Bryson weight on each actuator (fraction of its range), for a unique split"""
+    rho_terminal: float = setting(1e6, "quadratic penalty on the terminal-set slack", fmu=None)
+    d_bar: tuple[float, float, float] = setting((0.5, 0.3, 0.5), "disturbance bound per channel [N, N, N m] (eq. 3)",
+                                                fmu=None)
+    moves: int = setting(10, "free input moves over the horizon (move blocking)", min=1, max=1000)
+    """free input moves over the horizon (move blocking; each held ceil(N / moves) steps)"""
+    delay_compensation: bool = setting(True, "plan from the state predicted one sample ahead with the command on "
+                                       "its way (true for Jacobi coupling; false when the plant's fresh outputs "
+                                       "arrive first)")
+    relin_tol: tuple[float, float, float] = setting(
+        (0.05, 0.02, 0.01), "re-linearise when u [m/s], v [m/s] or r [rad/s] moved more than this since the last time",
+        fmu=None)
+    solver: str = setting("daqp", "CasADi conic plugin: daqp, qpoases or osqp")
+    """CasADi conic plugin (dense QP solver)"""
+    max_iter: int = setting(1000, "QP solver iteration limit", min=1, max=10 ** 9)
+    """QP iteration (working-set recalculation) limit"""
+    sat_alarm_time: float = setting(3.0, "status 2 after the optimised inputs' yaw moment saturated this long", "s",
+                                    fmu=None)
+    """status 2 when the yaw moment of the optimised inputs has been at its limit for longer than this [s] ...
+    Checked only with a known thruster fault: with the paper's rudder-only faults (modes "healthy" and
+    "fault") the thrusters' 67 N m exceed any stuck rudder's moment at the cases' speeds, and a
+    saturated turn (up to 7.5 s in case 3's LOS turns) is not a loss of controllability."""
+    sat_band: float = setting(math.radians(1.0), "heading-error band of the saturation alarm", "rad", fmu=None)
+    """... while |e_psi| is above this [rad] and has not decreased by a tenth of it over that time"""
+
+    def __post_init__(self):
+        if self.horizon < 1 or not self.sample_time > 0:
+            raise ValueError(f"horizon must be >= 1 and sample_time > 0 (got {self.horizon}, {self.sample_time})")
+        if min(self.q_psi, self.q_v, self.q_r, self.r_Y, self.r_N, self.rho_Theta) <= 0:
+            raise ValueError("all MPC weights must be > 0")
+        if any(d < 0 for d in self.d_bar):
+            raise ValueError(f"disturbance bounds must be >= 0, got {self.d_bar}")
