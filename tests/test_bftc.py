@@ -284,9 +284,9 @@ def test_bftc_fmu_holds_heading_with_the_plant_fmu_through_a_stuck_rudder(fmus):
 
 def test_bftc_fmu_bad_gain_fails_initialisation_naming_it(fmus):
     with FmuInstance(fmus["BFTC"], "bftc") as ctrl:
-        ctrl.initialize(parameters={"k2": -3.0})
-        with pytest.raises(FmuError, match="k2"):
-            ctrl.do_step(0.0, H)
+        with pytest.raises(FmuError, match="exitInitializationMode"):
+            ctrl.initialize(parameters={"k2": -3.0})
+        assert any("k2" in m.message and m.status == "FATAL" for m in ctrl.messages)
 
 
 def test_bundled_bftc_runs_where_the_project_is_not_installed(fmus):

@@ -91,9 +91,9 @@ def test_nonfinite_input_is_refused_and_the_fmu_frees_cleanly(paths, controller)
 
 def test_bad_controller_parameters_fail_initialisation_with_a_message(paths):
     with FmuInstance(paths["FTMPC"], "controller") as ctrl:
-        ctrl.initialize(parameters={"fault_info": "crystal-ball"})
-        with pytest.raises(FmuError, match="fault_info"):
-            ctrl.do_step(0.0, 0.01)
+        with pytest.raises(FmuError, match="exitInitializationMode"):
+            ctrl.initialize(parameters={"fault_info": "crystal-ball"})
+        assert any("fault_info" in m.message and m.status == "FATAL" for m in ctrl.messages)
 
 
 def test_ftmpc_state_round_trip(paths):

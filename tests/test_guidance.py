@@ -195,9 +195,10 @@ def test_guidance_fmu_state_keeps_the_waypoint_index(guidance_fmu):
 @pytest.mark.parametrize("parameters, name", [({"mode": "los", "waypoints": "0,0; 10"}, "waypoints"),
                                               ({"mode": "circle"}, "mode"),
                                               ({"mode": "los", "lookahead": -1.0}, "lookahead")])
-def test_guidance_fmu_bad_parameter_fails_the_first_step_naming_it(guidance_fmu, parameters, name):
+def test_guidance_fmu_bad_parameter_fails_initialisation_naming_it(guidance_fmu, parameters, name):
     with FmuInstance(guidance_fmu, "g") as g:
-        g.initialize(parameters=parameters)
-        with pytest.raises(FmuError, match=name):
+        with pytest.raises(FmuError, match="exitInitializationMode"):
+            g.initialize(parameters=parameters)
+        assert any(name in m.message and m.status == "FATAL" for m in g.messages)
+        with pytest.raises(FmuError):   # and every later step is refused
             g.do_step(0.0, 0.01)
-        assert any(name in m.message and m.status == "ERROR" for m in g.messages)

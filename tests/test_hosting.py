@@ -50,7 +50,11 @@ class Fmu:
         self.s.setupExperiment(startTime=0.0)
         self.set(parameters or {})
         self.s.enterInitializationMode()
-        self.s.exitInitializationMode()
+        self.init_error = None
+        try:
+            self.s.exitInitializationMode()
+        except Exception as exc:       # a failed initialisation: a non-OK status
+            self.init_error = str(exc)
     def set(self, values):
         for name, value in values.items():
             v = self.vars[name]
@@ -71,8 +75,8 @@ class Fmu:
 # ------------------------------------------------------------------ crash-proofing
 PROVOKE = [
     # (FMU, parameters, inputs, where the failure happens, a fragment of the logged reason)
-    ("AUVPlant", {"u0": 1e308}, {"T3": 50.0}, "step at t = 0.0", "non-finite state"),       # the state overflows
-    ("FTMPC", {"d_bar_N": 1e308}, {"u": 2.0}, "initialisation", "initialisation failed"),  # tube overflows
+    ("AUVPlant", {"u0": 1e308}, {"T3": 50.0}, "initialisation", "u0"),
+    ("FTMPC", {"d_bar_N": 1e308}, {"u": 2.0}, "initialisation", "d_bar_N"),
     ("BFTC", {"Tm": 1e308}, {"u": 2.0}, "initialisation", "Tm"),
     ("Guidance", {"mode": "los", "waypoints": "0,0; 0,0"}, {"x": 1.0}, "initialisation", "waypoints"),
 ]
@@ -92,11 +96,12 @@ for k in range(3):
         refused.append(k)
 outputs = f.outputs()                  # the getters still answer
 f.s.freeInstance()                     # a host that gives up frees without terminate
-print("RESULT", json.dumps({{"refused": refused, "log": LOG}}))
+print("RESULT", json.dumps({{"refused": refused, "log": LOG, "init_error": f.init_error}}))
 """, timeout=180)
     assert result.returncode == 0, result.stderr[-3000:]
     report = json.loads(result.stdout.split("RESULT", 1)[1])
-    assert report["refused"] == [0, 1, 2]                    # the failed step and every later one
+    assert "fmi2ExitInitializationMode failed" in report["init_error"]   # a non-OK status, not OK then Discard
+    assert report["refused"] == [0, 1, 2]                    # every later step
     errors = [m["message"] for m in report["log"] if m["status"] >= 3]
     assert any(reason in e and "Traceback" in e for e in errors), errors        # the reason, with its traceback
     assert any(f"{where} failed" in e for e in errors), errors
@@ -122,10 +127,9 @@ print("RESULT", json.dumps(LOG))
 def test_each_instance_keeps_its_own_messages(fmus):
     """FMPy's logger proxy calls one process-wide function: FmuInstance dispatches by componentEnvironment."""
     with FmuInstance(fmus["Guidance"], "first") as first, FmuInstance(fmus["AUVPlant"], "second") as second:
-        first.initialize(parameters={"mode": "circle"})
         second.initialize()
-        with pytest.raises(FmuError, match="FMU said: .*mode = 'circle'"):
-            first.do_step(0.0, 0.01)
+        with pytest.raises(FmuError, match="exitInitializationMode"):
+            first.initialize(parameters={"mode": "circle"})
         assert any("circle" in m.message for m in first.messages)
         assert not any("circle" in m.message for m in second.messages)
 
@@ -137,15 +141,16 @@ from cosim.fmu_instance import FmuInstance, FmuError
 first = FmuInstance({str(fmus['Guidance'])!r}, "first")
 newest = FmuInstance({str(fmus['AUVPlant'])!r}, "newest")
 newest.close(); del newest; gc.collect()      # its Python logger (if it had one) is freed now
-first.initialize(parameters={{"mode": "circle"}})
 try:
-    first.do_step(0.0, 0.01)
+    first.initialize(parameters={{"mode": "circle"}})
 except FmuError as exc:
     print("ERROR", exc)
+print("MESSAGES", [m.message for m in first.messages])
 first.close()
 """], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "FMU said: [first] step at t = 0.0 refused" in result.stdout
+    assert "ERROR" in result.stdout and "[first] initialisation failed: mode = " in result.stdout \
+        and "circle" in result.stdout
 
 
 # ------------------------------------------------------------------ module isolation

@@ -122,10 +122,9 @@ def test_nonfinite_input_refuses_step_and_keeps_state(plant_fmu):
 
 def test_nonfinite_parameter_fails_initialisation_with_its_name(plant_fmu):
     with FmuInstance(plant_fmu, "plant") as p:
-        p.initialize(parameters={"N_r": float("nan")})
-        with pytest.raises(FmuError, match="N_r"):
-            p.do_step(0.0, 0.01)
-        assert any("N_r" in m.message and m.status == "ERROR" for m in p.messages)
+        with pytest.raises(FmuError, match="exitInitializationMode"):
+            p.initialize(parameters={"N_r": float("nan")})
+        assert any("N_r" in m.message and m.status == "FATAL" for m in p.messages)
 
 
 def test_stuck_angle_beyond_rudder_limit_is_an_error_not_clipped(plant_fmu):
