@@ -339,8 +339,9 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu's signature
         root = super().to_xml(model_options)
         cosim = root.find("CoSimulation")
-        for flag, value in CAPABILITIES.items():
-            cosim.set(flag, value)
+        locked = _CapabilityElement("CoSimulation", dict(cosim.attrib, **CAPABILITIES))
+        locked.extend(list(cosim))
+        root[list(root).index(cosim)] = locked
         units = sorted({m["unit"] for m in self._meta.values() if m["unit"]})
         if units:
             unit_defs = Element("UnitDefinitions")
@@ -376,6 +377,17 @@ CAPABILITIES = {
     "providesDirectionalDerivative": "false",
 }
 """The CoSimulation capability flags, written over whatever the builder was told (tests check each)."""
+
+class _CapabilityElement(Element):
+    """The CoSimulation element, whose CAPABILITIES flags cannot be set again.
+
+    pythonfmu's builder writes the ``build_FMU`` options over the element ``to_xml`` returns; the
+    flags say what the FMUs do (tests/test_fmu_inputs.py checks each), whatever a build passes."""
+
+    def set(self, key, value):
+        if key not in CAPABILITIES:
+            super().set(key, value)
+
 
 PLAUSIBLE = {"m": 1e6, "m/s": 100.0, "rad/s": 100.0, "rad": 1e6, "N": 1e5, "N.m": 1e5, "s": 1e6}
 """Plausibility limits |value| <= limit of inputs and Real parameters that declare no [min, max],
