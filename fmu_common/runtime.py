@@ -31,7 +31,8 @@ import struct
 import sys
 from typing import Optional
 
-__all__ = ["guard_pythonfmu_exit", "pythonfmu_libraries"]
+__all__ = ["guard_pythonfmu_exit", "pythonfmu_libraries", "release_pythonfmu_guard", "release_pythonfmu_guards",
+           "script_rerun"]
 
 _FN = "finalizePythonInterpreter"
 _SYMTAB: dict[tuple, Optional[int]] = {}   # (st_dev, st_ino, st_size, st_mtime_ns) -> st_value of __dso_handle
@@ -42,21 +43,34 @@ class _DlInfo(ctypes.Structure):
                 ("dli_sname", ctypes.c_char_p), ("dli_saddr", ctypes.c_void_p)]
 
 
+# ELF64 layout (System V gABI, <elf.h>): the fields read here, by name
+ELFMAG = b"\x7fELF"
+EI_CLASS, ELFCLASS64 = 4, 2            # e_ident[EI_CLASS]: 64-bit objects
+EI_DATA, ELFDATA2LSB = 5, 1            # e_ident[EI_DATA]: little-endian
+SHT_SYMTAB = 2                         # section type of the full symbol table
+ELF64_EHDR_SHOFF = struct.Struct("<Q")            # Elf64_Ehdr.e_shoff, at offset 0x28
+ELF64_EHDR_SHOFF_OFFSET = 0x28
+ELF64_EHDR_SHENTSIZE_SHNUM = struct.Struct("<HH")  # Elf64_Ehdr.e_shentsize, e_shnum, at offset 0x3A
+ELF64_EHDR_SHENTSIZE_OFFSET = 0x3A
+ELF64_SHDR = struct.Struct("<IIQQQQIIQQ")          # Elf64_Shdr: name type flags addr offset size link info align entsize
+ELF64_SYM = struct.Struct("<IBBHQQ")               # Elf64_Sym: name info other shndx value size
+
+
 def _symtab_value(path: str, name: bytes) -> Optional[int]:
     """st_value of symbol ``name`` in the ELF64 little-endian file's .symtab (None if absent)."""
     with open(path, "rb") as fh:
         data = fh.read()
-    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+    if data[:4] != ELFMAG or data[EI_CLASS] != ELFCLASS64 or data[EI_DATA] != ELFDATA2LSB:
         return None
-    shoff = struct.unpack_from("<Q", data, 0x28)[0]
-    shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
-    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
-    for sec in sections:
-        if sec[1] != 2:                       # SHT_SYMTAB
+    (shoff,) = ELF64_EHDR_SHOFF.unpack_from(data, ELF64_EHDR_SHOFF_OFFSET)
+    shentsize, shnum = ELF64_EHDR_SHENTSIZE_SHNUM.unpack_from(data, ELF64_EHDR_SHENTSIZE_OFFSET)
+    sections = [ELF64_SHDR.unpack_from(data, shoff + i * shentsize) for i in range(shnum)]
+    for _name, sh_type, _flags, _addr, sh_offset, sh_size, sh_link, _info, _align, _entsize in sections:
+        if sh_type != SHT_SYMTAB:
             continue
-        strtab_offset = sections[sec[6]][4]
-        for i in range(sec[5] // 24):
-            st_name, _, _, _, st_value, _ = struct.unpack_from("<IBBHQQ", data, sec[4] + 24 * i)
+        strtab_offset = sections[sh_link][4]           # the linked string table's sh_offset
+        for i in range(sh_size // ELF64_SYM.size):
+            st_name, _, _, _, st_value, _ = ELF64_SYM.unpack_from(data, sh_offset + ELF64_SYM.size * i)
             start = strtab_offset + st_name
             if data[start:data.index(b"\0", start)] == name:
                 return st_value
@@ -103,8 +117,10 @@ def _mapped_ranges(path: str) -> list[tuple[int, int]]:
     return ranges
 
 
-def pythonfmu_libraries() -> list[str]:
-    """Paths of the FMU binaries (``.../binaries/linux64/*.so``) mapped into this process."""
+def pythonfmu_libraries(include_deleted: bool = False) -> list[str]:
+    """Paths of the FMU binaries (``.../binaries/linux64/*.so``) mapped into this process (Linux;
+    [] elsewhere). ``include_deleted``: also binaries whose file was removed since they were loaded
+    (their path without the " (deleted)" mark; ``dlopen(..., RTLD_NOLOAD)`` still finds them)."""
     try:
         with open("/proc/self/maps") as fh:
             lines = fh.readlines()
@@ -115,7 +131,11 @@ def pythonfmu_libraries() -> list[str]:
         parts = line.split(None, 5)
         if len(parts) == 6 and "/binaries/linux64/" in parts[5]:
             path = parts[5].strip()
-            if path.endswith(".so") and path not in out:     # a deleted file cannot be inspected: skipped
+            if path.endswith(" (deleted)"):
+                if not include_deleted:
+                    continue                     # a deleted file's symbol table cannot be read
+                path = path[:-len(" (deleted)")]
+            if path.endswith(".so") and path not in out:
                 out.append(path)
     return out
 
@@ -177,3 +197,32 @@ def script_rerun(script_globals: dict, script_locals: dict) -> bool:
             mro = value.__mro__
             script_locals[name] = mro[mro.index(Fmi2Slave) - 1]
     return True
+
+
+def release_pythonfmu_guard(lib) -> bool:
+    """Host side: empty the interpreter guard of one loaded pythonfmu binary (a ``ctypes.CDLL``),
+    by calling its ``finalizePythonInterpreter``; False if the library is not pythonfmu's.
+
+    Call it after ``fmi2FreeInstance`` and before unloading the binary. Safe while other instances
+    exist (each keeps its own reference to the guard) and in a process whose interpreter was
+    started by the host (the guard then never finalizes Python)."""
+    fn = getattr(lib, _FN, None)
+    if fn is None:
+        return False
+    fn.restype, fn.argtypes = None, []
+    fn()
+    return True
+
+
+def release_pythonfmu_guards() -> int:
+    """Host side: :func:`release_pythonfmu_guard` for every pythonfmu binary still loaded (deleted
+    files included); returns how many. Meant for an ``atexit`` hook; never raises."""
+    count = 0
+    mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_LAZY", 1)
+    for path in pythonfmu_libraries(include_deleted=True):
+        try:
+            lib = ctypes.CDLL(path, mode=mode)   # the loaded library itself (no new load), even if deleted
+            count += release_pythonfmu_guard(lib)
+        except Exception:  # noqa: BLE001 - best effort at exit
+            continue
+    return count
