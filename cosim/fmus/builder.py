@@ -69,7 +69,7 @@ def build_one(spec: FmuSpec) -> Path:
         out = Path(tmp) / spec.path.name
         FmuBuilder.build_FMU(spec.script, dest=out,
                              project_files=[ROOT / p for p in BUNDLED_PACKAGES],
-                             canGetAndSetFMUstate=True, canSerializeFMUstate=False,
+                             canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                              canHandleVariableCommunicationStepSize=True)
         os.replace(out, spec.path)
     return spec.path
