@@ -1,0 +1,38 @@
+"""PlantFloor.fmu: a pythonfmu slave with AUVPlant's ports whose doStep does nothing.
+
+It is the cost floor of the technology for the plant: what pythonfmu and the host spend on
+setting the inputs, calling doStep and getting the outputs when the model costs nothing.
+:mod:`cosim.studies.plant_speed` builds it and times it beside ``AUVPlant.fmu``.
+
+Inputs and outputs have AUVPlant's names, types and start values (parameters are left out:
+they are set once, not per step). A plain ``Fmi2Slave`` on purpose, with no project package
+bundled, so the floor is pythonfmu's alone.
+"""
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Initial
+
+REAL_INPUTS = {"T1": 0.0, "T2": 0.0, "T3": 0.0, "delta_R_cmd": 0.0, "d_X": 0.0, "d_Y": 0.0, "d_N": 0.0,
+               "rudder_stuck_angle": 0.0, "T1_effectiveness": 1.0, "T2_effectiveness": 1.0}
+BOOLEAN_INPUTS = ("rudder_stuck", "rudder_stuck_at_current")
+OUTPUTS = ("x", "y", "psi", "u", "v", "r", "delta_R", "tau_X", "tau_Y", "tau_N")
+
+
+class PlantFloor(Fmi2Slave):
+    author = "auv-ftmpc-fmu"
+    description = "do-nothing slave with AUVPlant's inputs and outputs: pythonfmu's per-step cost floor"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, start in REAL_INPUTS.items():
+            setattr(self, name, start)
+            self.register_variable(Real(name, causality=Fmi2Causality.input, start=start))
+        for name in BOOLEAN_INPUTS:
+            setattr(self, name, False)
+            self.register_variable(Boolean(name, causality=Fmi2Causality.input,
+                                           variability=Fmi2Variability.discrete))
+        for name in OUTPUTS:
+            setattr(self, name, 0.0)
+            self.register_variable(Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated))
+
+    def do_step(self, current_time, step_size):
+        return True
