@@ -6,6 +6,12 @@ Signal flow of one step (commanded and applied actuator values are separate sign
     --rudder-stuck fault (eq. 6: at alpha, or frozen at its angle when the fault occurred)-->
     Theta_applied --B_tau(u) (eq. 5)--> tau --> eq. (4) with d = d_held + d_sin(t) --> RK4
 
+Integration: the sub-stepped RK4 of ``auv_model.integrate`` (sub-steps of at most 1 ms, the
+disturbance evaluated at every stage), run as one compiled CasADi function per step
+(``auv_model.compiled.CompiledRK4``) built from the same model functions on symbols, with the
+parameters and the built-in disturbance folded in. Without CasADi in the host (or with
+``compiled=False``) the numpy RK4 runs instead; both take the same sub-steps and stages.
+
 Faults (all from ``auv_model.model``):
 
 * loss of effectiveness of T1 / T2: the applied thrust is e_i * sat(T_i), e_i in [0, 1];
@@ -18,10 +24,12 @@ Faults (all from ``auv_model.model``):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, Optional
 
 import numpy as np
 
 from auv_model import model
+from auv_model.compiled import BufferedFunction, CompiledRK4, casadi_available
 from auv_model.integrate import integrate
 from auv_model.parameters import AUVParameters, TABLE1
 
@@ -38,7 +46,11 @@ class SinusoidalDisturbance:
     omega: tuple[float, float, float] = (0.0, 0.0, 0.0)
     phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    def __call__(self, t: float) -> np.ndarray:
+    def __call__(self, t):
+        """d_sin(t), shape (3,); for a CasADi symbol t, the 3x1 expression of the same sums."""
+        if type(t).__module__.startswith("casadi"):
+            import casadi as ca
+            return ca.vertcat(*(a * ca.sin(w * t + ph) for a, w, ph in zip(self.amp, self.omega, self.phase)))
         return np.asarray(self.amp) * np.sin(np.asarray(self.omega) * t + np.asarray(self.phase))
 
     def bound(self) -> np.ndarray:
@@ -61,6 +73,11 @@ class AUVPlantModel:
     """rudder angle applied over the last step [rad] (what a stuck-at-current fault freezes)"""
     rudder_latched: float | None = None
     """angle frozen by the stuck-at-current fault while it is active, else None [rad]"""
+    compiled: bool = True
+    """integrate with the compiled CasADi RK4 when CasADi is importable (else, or if False, numpy)"""
+    _compiled_for: Any = field(default=None, init=False, repr=False, compare=False)
+    _rk4: Optional[CompiledRK4] = field(default=None, init=False, repr=False, compare=False)
+    _tau: Optional[BufferedFunction] = field(default=None, init=False, repr=False, compare=False)
 
     def applied_actuators(self, Theta_cmd, rudder_stuck: bool, stuck_angle: float,
                           effectiveness=(1.0, 1.0), stuck_at_current: bool = False) -> np.ndarray:
@@ -92,12 +109,43 @@ class AUVPlantModel:
         tau = model.tau_from_Theta(state[3], Theta, self.params)
         return model.state_derivative(state, tau, d_held + self.disturbance(t), self.params)
 
+    def _compiled_functions(self) -> bool:
+        """Build (once per parameter set and disturbance) the compiled RK4 and tau; False without CasADi."""
+        if not self.compiled or not casadi_available():
+            return False
+        key = self._compiled_for
+        if key is None or key[0] is not self.params or key[1] is not self.disturbance:
+            import casadi as ca
+
+            params, disturbance = self.params, self.disturbance
+
+            def rhs(t, x, p):  # p = [Theta_applied (4), d_held (3)]: derivative() on symbols
+                return model.state_derivative(x, model.tau_from_Theta(x[3], p[0:4], params),
+                                              p[4:7] + disturbance(t), params)
+
+            u, Theta = ca.SX.sym("u"), ca.SX.sym("Theta", 4)
+            self._rk4 = CompiledRK4(rhs, 6, 7)
+            self._tau = BufferedFunction(ca.Function(
+                "tau", [u, Theta], [ca.densify(model.tau_from_Theta(u, Theta, params))]))
+            self._compiled_for = (params, disturbance)
+        return True
+
+    def tau_applied(self, Theta_applied) -> np.ndarray:
+        """tau = B_tau(u) Theta_applied (eq. 5) at the present surge speed u."""
+        if self._compiled_functions():
+            return self._tau(self.state[3], Theta_applied)
+        return np.asarray(model.tau_from_Theta(self.state[3], np.asarray(Theta_applied, dtype=float),
+                                               self.params), dtype=float)
+
     def step(self, t: float, h: float, Theta_applied: np.ndarray, d_held: np.ndarray) -> None:
         """Advance the state from t to t + h with the applied actuators held over the step."""
         Theta_applied = np.asarray(Theta_applied, dtype=float)
         d_held = np.asarray(d_held, dtype=float)
-        new_state = integrate(lambda s, x: self.derivative(s, x, Theta_applied, d_held), t, self.state, h)
-        if not np.all(np.isfinite(new_state)):
+        if self._compiled_functions():
+            new_state = self._rk4(t, self.state, np.concatenate((Theta_applied, d_held)), h)
+        else:
+            new_state = integrate(lambda s, x: self.derivative(s, x, Theta_applied, d_held), t, self.state, h)
+        if not np.isfinite(new_state).all():
             raise FloatingPointError(f"integration from t = {t} over h = {h} gave a non-finite state")
         self.state = new_state
         self.rudder_applied = float(Theta_applied[3])

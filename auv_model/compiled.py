@@ -1,0 +1,147 @@
+"""The sub-stepped RK4 of :mod:`auv_model.integrate` as compiled CasADi functions, for the plant.
+
+:func:`auv_model.integrate.integrate` evaluates the model's numpy functions at every RK4 stage,
+which costs Python calls and small-array allocations (M^-1, C(nu), D(nu), J(psi) of eqs. 2-4
+rebuilt 40 times per 10 ms step). :class:`CompiledRK4` instead evaluates the *same* right-hand
+side once on CasADi SX symbols (the functions of :mod:`auv_model.model` work on both), unrolls
+the sub-steps into one SX function and calls it through ``casadi.Function.buffer()``: inputs
+and outputs are numpy arrays bound once, so a call costs the SX virtual machine plus about a
+tenth of a microsecond (``Function.__call__`` with numpy or DM arguments costs 10-25 us).
+
+The arithmetic is the one of :func:`~auv_model.integrate.integrate`: the same number of equal
+sub-steps ``n = ceil(h / max_substep)``, ``dt = h / n`` computed in Python, sub-step ``i`` from
+``t0 + i * dt``, the classical RK4 stages of :func:`~auv_model.integrate.rk4_step`.
+CasADi is imported when a :class:`CompiledRK4` is built, not when this module is imported.
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable, Optional
+
+import numpy as np
+
+from .integrate import MAX_SUBSTEP, rk4_step
+
+__all__ = ["substeps", "rk4_substeps", "BufferedFunction", "CompiledRK4", "casadi_available"]
+
+MAX_UNROLL = 100
+"""Largest number of RK4 sub-steps unrolled into one SX function; longer steps call it in blocks."""
+
+
+_CASADI_AVAILABLE: Optional[bool] = None
+
+
+def casadi_available() -> bool:
+    """True when the ``casadi`` package can be imported (the compiled path needs it); tried once."""
+    global _CASADI_AVAILABLE
+    if _CASADI_AVAILABLE is None:
+        try:
+            import casadi  # noqa: F401
+            _CASADI_AVAILABLE = True
+        except ImportError:
+            _CASADI_AVAILABLE = False
+    return _CASADI_AVAILABLE
+
+
+def substeps(h: float, max_substep: float = MAX_SUBSTEP) -> tuple[int, float]:
+    """Number and size ``(n, dt)`` of the equal RK4 sub-steps that :func:`integrate` takes over ``h > 0``."""
+    if h <= 0 or not math.isfinite(h):
+        raise ValueError(f"step size must be finite and > 0, got {h}")
+    n = max(1, math.ceil(h / max_substep - 1e-9))
+    return n, h / n
+
+
+def rk4_substeps(f: Callable, t0, x, dt, n: int, i0=0):
+    """``n`` RK4 sub-steps of x' = f(t, x) of size ``dt``, sub-step k starting at ``t0 + (i0 + k) * dt``.
+
+    Works on numbers and on CasADi symbols (``t0``, ``dt``, ``i0`` may be symbols; ``n`` is an int).
+    """
+    for k in range(n):
+        x = rk4_step(f, t0 + (i0 + k) * dt, x, dt)
+    return x
+
+
+class BufferedFunction:
+    """A ``casadi.Function`` called through ``Function.buffer()``: dense numpy inputs and outputs bound once.
+
+    ``self(*args)`` copies each argument into its bound input array, evaluates and returns the
+    outputs as new arrays (a list when the function has several). Cheaper than
+    ``Function.__call__`` by the numpy/DM conversions (about 0.1 us of call overhead instead of
+    10-25 us). Every output must be dense (wrap it in ``casadi.densify``).
+    """
+
+    def __init__(self, fn):
+        self.fn = fn
+        for i in range(fn.n_out()):
+            if not fn.sparsity_out(i).is_dense():
+                raise ValueError(f"output {i} of {fn.name()} is sparse: wrap it in casadi.densify")
+        for i in range(fn.n_in()):
+            if not fn.sparsity_in(i).is_dense():
+                raise ValueError(f"input {i} of {fn.name()} is sparse: declare it dense")
+        self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._buffer, self.evaluate = fn.buffer()
+        for i, a in enumerate(self.inputs):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.outputs):
+            self._buffer.set_res(i, memoryview(a))
+
+    def __call__(self, *args):
+        for a, value in zip(self.inputs, args):
+            a[:] = value
+        self.evaluate()
+        if len(self.outputs) == 1:
+            return self.outputs[0].copy()
+        return [o.copy() for o in self.outputs]
+
+
+class CompiledRK4:
+    """x(t0 + h) of x' = f(t, x, p) with the sub-steps of :func:`integrate`, as compiled SX functions.
+
+    Args:
+        f: right-hand side ``f(t, x, p)`` written with :mod:`auv_model.model`'s functions; it is
+            called on SX symbols once per unrolled block size.
+        n_x, n_p: sizes of the state x and of the parameter vector p (held over the step).
+        max_substep: largest RK4 sub-step [s], as for :func:`integrate`.
+
+    A sub-step count up to :data:`MAX_UNROLL` is one SX function of (x, p, [t0, dt, i0]), built
+    on first use and kept; a longer step calls the :data:`MAX_UNROLL` block (and one for the
+    remainder) in turn. One instance holds one set of buffers: do not share it between threads.
+    """
+
+    def __init__(self, f: Callable, n_x: int, n_p: int, max_substep: float = MAX_SUBSTEP):
+        import casadi as ca
+
+        self._ca, self._f = ca, f
+        self.n_x, self.n_p, self.max_substep = n_x, n_p, max_substep
+        self._blocks: dict[int, BufferedFunction] = {}
+        self._last_h, self._last = None, None
+
+    def block(self, n: int) -> BufferedFunction:
+        """n unrolled RK4 sub-steps as a function of (x, p, [t0, dt, i0]) (built once per n)."""
+        fn = self._blocks.get(n)
+        if fn is None:
+            ca = self._ca
+            x, p, s = ca.SX.sym("x", self.n_x), ca.SX.sym("p", self.n_p), ca.SX.sym("s", 3)
+            x_end = rk4_substeps(lambda t, xx: self._f(t, xx, p), s[0], x, s[1], n, s[2])
+            fn = self._blocks[n] = BufferedFunction(
+                ca.Function(f"rk4_{n}", [x, p, s], [ca.densify(x_end)], {"cse": True}))
+        return fn
+
+    def __call__(self, t0: float, x0, p, h: float) -> np.ndarray:
+        """State at t0 + h (a new array); ``h == 0`` returns a copy of ``x0``."""
+        if h != self._last_h:
+            if h < 0 or not math.isfinite(h):
+                raise ValueError(f"step size must be finite and >= 0, got {h}")
+            if h == 0:
+                return np.array(x0, dtype=float)
+            n, dt = substeps(h, self.max_substep)
+            self._last_h, self._last = h, (n, dt, self.block(min(n, MAX_UNROLL)))
+        n, dt, first = self._last
+        x = first(x0, p, (t0, dt, 0))
+        done = min(n, MAX_UNROLL)
+        while done < n:
+            block = min(n - done, MAX_UNROLL)
+            x = self.block(block)(x, p, (t0, dt, done))
+            done += block
+        return x
