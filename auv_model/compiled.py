@@ -102,46 +102,83 @@ class CompiledRK4:
         f: right-hand side ``f(t, x, p)`` written with :mod:`auv_model.model`'s functions; it is
             called on SX symbols once per unrolled block size.
         n_x, n_p: sizes of the state x and of the parameter vector p (held over the step).
+        output: optional ``g(x, p)``: after every call, :attr:`output` holds g at the end of the step.
         max_substep: largest RK4 sub-step [s], as for :func:`integrate`.
 
     A sub-step count up to :data:`MAX_UNROLL` is one SX function of (x, p, [t0, dt, i0]), built
     on first use and kept; a longer step calls the :data:`MAX_UNROLL` block (and one for the
-    remainder) in turn. One instance holds one set of buffers: do not share it between threads.
+    remainder) in turn. Every block reads the same input arrays :attr:`x`, :attr:`p` and writes
+    the same output arrays, so one instance must not be shared between threads.
     """
 
-    def __init__(self, f: Callable, n_x: int, n_p: int, max_substep: float = MAX_SUBSTEP):
+    def __init__(self, f: Callable, n_x: int, n_p: int, output: Optional[Callable] = None,
+                 max_substep: float = MAX_SUBSTEP):
         import casadi as ca
 
-        self._ca, self._f = ca, f
+        self._ca, self._f, self._g = ca, f, output
         self.n_x, self.n_p, self.max_substep = n_x, n_p, max_substep
-        self._blocks: dict[int, BufferedFunction] = {}
+        self.x, self.p, self._s = np.zeros(n_x), np.zeros(n_p), np.zeros(3)  # s = [t0, dt, i0]
+        self.x_end = np.zeros(n_x)
+        self.output: Optional[np.ndarray] = None
+        self._blocks: dict[int, tuple] = {}
         self._last_h, self._last = None, None
+        if output is not None:
+            xs, ps = ca.SX.sym("x", n_x), ca.SX.sym("p", n_p)
+            g = ca.Function("g", [xs, ps], [ca.densify(ca.vec(output(xs, ps)))])
+            self.output = np.zeros(g.nnz_out(0))
+            self._output_at_start = self._bind(g, (self.x, self.p), (self.output,))
 
-    def block(self, n: int) -> BufferedFunction:
-        """n unrolled RK4 sub-steps as a function of (x, p, [t0, dt, i0]) (built once per n)."""
-        fn = self._blocks.get(n)
-        if fn is None:
+    @staticmethod
+    def _bind(fn, inputs, outputs):
+        buffer, evaluate = fn.buffer()
+        for i, a in enumerate(inputs):
+            buffer.set_arg(i, memoryview(a))
+        for i, a in enumerate(outputs):
+            buffer.set_res(i, memoryview(a))
+        return fn, buffer, evaluate  # the Function and the buffer must outlive the evaluator
+
+    def block(self, n: int) -> Callable[[], int]:
+        """Evaluator of n unrolled RK4 sub-steps, from :attr:`x`, :attr:`p` to :attr:`x_end` (built once per n)."""
+        entry = self._blocks.get(n)
+        if entry is None:
             ca = self._ca
             x, p, s = ca.SX.sym("x", self.n_x), ca.SX.sym("p", self.n_p), ca.SX.sym("s", 3)
             x_end = rk4_substeps(lambda t, xx: self._f(t, xx, p), s[0], x, s[1], n, s[2])
-            fn = self._blocks[n] = BufferedFunction(
-                ca.Function(f"rk4_{n}", [x, p, s], [ca.densify(x_end)], {"cse": True}))
-        return fn
+            outputs, arrays = [ca.densify(x_end)], [self.x_end]
+            if self._g is not None:
+                outputs.append(ca.densify(ca.vec(self._g(x_end, p))))
+                arrays.append(self.output)
+            fn = ca.Function(f"rk4_{n}", [x, p, s], outputs, {"cse": True})
+            entry = self._blocks[n] = self._bind(fn, (self.x, self.p, self._s), arrays)
+        return entry[2]
 
     def __call__(self, t0: float, x0, p, h: float) -> np.ndarray:
-        """State at t0 + h (a new array); ``h == 0`` returns a copy of ``x0``."""
+        """State at t0 + h (a new array); ``h == 0`` returns a copy of ``x0``.
+
+        ``p`` is copied into :attr:`p`; pass :attr:`p` itself (filled in place) to skip the copy.
+        """
+        if p is not self.p:
+            self.p[:] = p
         if h != self._last_h:
             if h < 0 or not math.isfinite(h):
                 raise ValueError(f"step size must be finite and >= 0, got {h}")
             if h == 0:
-                return np.array(x0, dtype=float)
+                self.x[:] = x0
+                if self._g is not None:
+                    self._output_at_start[2]()
+                return self.x.copy()
             n, dt = substeps(h, self.max_substep)
             self._last_h, self._last = h, (n, dt, self.block(min(n, MAX_UNROLL)))
         n, dt, first = self._last
-        x = first(x0, p, (t0, dt, 0))
+        s = self._s
+        s[0], s[1], s[2] = t0, dt, 0.0
+        self.x[:] = x0
+        first()
         done = min(n, MAX_UNROLL)
         while done < n:
             block = min(n - done, MAX_UNROLL)
-            x = self.block(block)(x, p, (t0, dt, done))
+            s[2] = done
+            self.x[:] = self.x_end
+            self.block(block)()
             done += block
-        return x
+        return self.x_end.copy()

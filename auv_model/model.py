@@ -173,12 +173,24 @@ def state_derivative(state, tau, d, p: AUVParameters = TABLE1):
 
 
 def saturate(Theta, p: AUVParameters = TABLE1) -> np.ndarray:
-    """Actuator saturation, eq. (13) for T1..T3 and the rudder limits of eq. (6). Numeric only."""
+    """Actuator saturation, eq. (13) for T1..T3 and the rudder limits of eq. (6).
+
+    On a CasADi Theta: the same clip as ``fmin(fmax(Theta, Theta_min), Theta_max)``.
+    """
+    if _is_casadi(Theta):
+        ca = _ops(Theta).ca
+        return ca.fmin(ca.fmax(Theta, ca.DM(p.Theta_min)), ca.DM(p.Theta_max))
     return np.clip(np.asarray(Theta, dtype=float), p.Theta_min, p.Theta_max)
 
 
 def apply_rudder_stuck(Theta, stuck: bool, alpha: float) -> np.ndarray:
-    """Rudder-stuck fault, eq. (6): the applied rudder angle is alpha whatever the command."""
+    """Rudder-stuck fault, eq. (6): the applied rudder angle is alpha whatever the command.
+
+    On CasADi arguments ``stuck`` may be a symbol (non-zero = stuck): ``if_else(stuck, alpha, delta_R)``.
+    """
+    if _is_casadi(Theta, stuck, alpha):
+        ca = _ops(Theta, stuck, alpha).ca
+        return ca.vertcat(Theta[0:3], ca.if_else(stuck, alpha, Theta[3]))
     Theta = np.array(Theta, dtype=float)
     if stuck:
         Theta[3] = alpha
@@ -199,7 +211,14 @@ def effectiveness_vector(T1_effectiveness: float = 1.0, T2_effectiveness: float 
 
 
 def apply_thruster_effectiveness(Theta, T1_effectiveness: float = 1.0, T2_effectiveness: float = 1.0) -> np.ndarray:
-    """Thruster loss-of-effectiveness fault: the applied T_i is e_i times the (saturated) command."""
+    """Thruster loss-of-effectiveness fault: the applied T_i is e_i times the (saturated) command.
+
+    On CasADi arguments the e_i may be symbols; their range [0, 1] is then the caller's to check
+    (with :func:`effectiveness_vector` on the numbers).
+    """
+    if _is_casadi(Theta, T1_effectiveness, T2_effectiveness):
+        ca = _ops(Theta, T1_effectiveness, T2_effectiveness).ca
+        return Theta * ca.vertcat(T1_effectiveness, T2_effectiveness, 1.0, 1.0)
     return np.asarray(Theta, dtype=float) * effectiveness_vector(T1_effectiveness, T2_effectiveness)
 
 

@@ -23,6 +23,7 @@ Faults (all from ``auv_model.model``):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
@@ -76,8 +77,31 @@ class AUVPlantModel:
     compiled: bool = True
     """integrate with the compiled CasADi RK4 when CasADi is importable (else, or if False, numpy)"""
     _compiled_for: Any = field(default=None, init=False, repr=False, compare=False)
-    _rk4: Optional[CompiledRK4] = field(default=None, init=False, repr=False, compare=False)
+    _rk4_held: Optional[CompiledRK4] = field(default=None, init=False, repr=False, compare=False)
+    _rk4_chain: Optional[CompiledRK4] = field(default=None, init=False, repr=False, compare=False)
     _tau: Optional[BufferedFunction] = field(default=None, init=False, repr=False, compare=False)
+    _tau_end: Any = field(default=None, init=False, repr=False, compare=False)
+
+    def actuator_chain(self, Theta_cmd, e1, e2, hold, angle):
+        """saturate (eqs. 13, 6) -> thruster effectiveness e1, e2 -> rudder held at ``angle`` if ``hold`` (eq. 6).
+
+        The one composition of the fault functions of :mod:`auv_model.model`, evaluated on numbers
+        by :meth:`applied_actuators` and on CasADi symbols inside the compiled step of :meth:`advance`.
+        """
+        return model.apply_rudder_stuck(
+            model.apply_thruster_effectiveness(model.saturate(Theta_cmd, self.params), e1, e2), hold, angle)
+
+    def rudder_hold(self, rudder_stuck: bool, stuck_angle: float, stuck_at_current: bool) -> tuple[bool, float]:
+        """(held, angle) of the rudder faults: stuck at alpha (checked against eq. 6's range), else frozen
+        at the latched angle (before :meth:`latch` has run, the angle applied over the last step)."""
+        if rudder_stuck:
+            if not (self.params.delta_R_min <= stuck_angle <= self.params.delta_R_max):
+                raise ValueError(f"rudder_stuck_angle = {stuck_angle} rad lies outside the rudder range "
+                                 f"[{self.params.delta_R_min}, {self.params.delta_R_max}] rad (eq. 6)")
+            return True, stuck_angle
+        if stuck_at_current:
+            return True, self.rudder_applied if self.rudder_latched is None else self.rudder_latched
+        return False, 0.0
 
     def applied_actuators(self, Theta_cmd, rudder_stuck: bool, stuck_angle: float,
                           effectiveness=(1.0, 1.0), stuck_at_current: bool = False) -> np.ndarray:
@@ -86,16 +110,8 @@ class AUVPlantModel:
         Does not change the plant: with ``stuck_at_current`` the angle is the latched one (or,
         before :meth:`latch` has run, the angle applied over the last step).
         """
-        if rudder_stuck and not (self.params.delta_R_min <= stuck_angle <= self.params.delta_R_max):
-            raise ValueError(f"rudder_stuck_angle = {stuck_angle} rad lies outside the rudder range "
-                             f"[{self.params.delta_R_min}, {self.params.delta_R_max}] rad (eq. 6)")
-        Theta = model.apply_thruster_effectiveness(model.saturate(Theta_cmd, self.params), *effectiveness)
-        if rudder_stuck:
-            return model.apply_rudder_stuck(Theta, True, stuck_angle)
-        if stuck_at_current:
-            frozen = self.rudder_applied if self.rudder_latched is None else self.rudder_latched
-            return model.apply_rudder_stuck(Theta, True, frozen)
-        return Theta
+        hold, angle = self.rudder_hold(rudder_stuck, stuck_angle, stuck_at_current)
+        return self.actuator_chain(Theta_cmd, *effectiveness, hold, angle)
 
     def latch(self, stuck_at_current: bool) -> None:
         """Stuck-at-current fault: freeze the rudder at its present angle on the rising edge, release when cleared."""
@@ -110,7 +126,15 @@ class AUVPlantModel:
         return model.state_derivative(state, tau, d_held + self.disturbance(t), self.params)
 
     def _compiled_functions(self) -> bool:
-        """Build (once per parameter set and disturbance) the compiled RK4 and tau; False without CasADi."""
+        """Build (once per parameter set and disturbance) the compiled steps and tau; False without CasADi.
+
+        Both steps integrate :meth:`derivative`'s equations on symbols, with the parameters and
+        the built-in disturbance folded in as constants:
+
+        * held:  p = [Theta_applied (4), d_held (3)], output tau at the end (for :meth:`step`);
+        * chain: p = [Theta_cmd (4), e1, e2, hold, angle, d_held (3)], Theta = :meth:`actuator_chain`,
+          output [Theta (4), tau at the end (3)] (for :meth:`advance`).
+        """
         if not self.compiled or not casadi_available():
             return False
         key = self._compiled_for
@@ -119,33 +143,79 @@ class AUVPlantModel:
 
             params, disturbance = self.params, self.disturbance
 
-            def rhs(t, x, p):  # p = [Theta_applied (4), d_held (3)]: derivative() on symbols
-                return model.state_derivative(x, model.tau_from_Theta(x[3], p[0:4], params),
-                                              p[4:7] + disturbance(t), params)
+            def rhs(t, x, Theta, d_held):
+                return model.state_derivative(x, model.tau_from_Theta(x[3], Theta, params),
+                                              d_held + disturbance(t), params)
 
+            def chain(p):
+                return self.actuator_chain(p[0:4], p[4], p[5], p[6], p[7])
+
+            self._rk4_held = CompiledRK4(lambda t, x, p: rhs(t, x, p[0:4], p[4:7]), 6, 7,
+                                         output=lambda x, p: model.tau_from_Theta(x[3], p[0:4], params))
+            self._rk4_chain = CompiledRK4(
+                lambda t, x, p: rhs(t, x, chain(p), p[8:11]), 6, 11,
+                output=lambda x, p: ca.vertcat(chain(p), model.tau_from_Theta(x[3], chain(p), params)))
             u, Theta = ca.SX.sym("u"), ca.SX.sym("Theta", 4)
-            self._rk4 = CompiledRK4(rhs, 6, 7)
             self._tau = BufferedFunction(ca.Function(
                 "tau", [u, Theta], [ca.densify(model.tau_from_Theta(u, Theta, params))]))
+            self._tau_end = None
             self._compiled_for = (params, disturbance)
         return True
 
     def tau_applied(self, Theta_applied) -> np.ndarray:
         """tau = B_tau(u) Theta_applied (eq. 5) at the present surge speed u."""
+        Theta_applied = np.asarray(Theta_applied, dtype=float)
         if self._compiled_functions():
+            last = self._tau_end  # (state, Theta_applied, tau) of the last step, as lists
+            if last is not None and last[1] == Theta_applied.tolist() and last[0] == self.state.tolist():
+                return np.array(last[2])
             return self._tau(self.state[3], Theta_applied)
-        return np.asarray(model.tau_from_Theta(self.state[3], np.asarray(Theta_applied, dtype=float),
-                                               self.params), dtype=float)
+        return np.asarray(model.tau_from_Theta(self.state[3], Theta_applied, self.params), dtype=float)
+
+    def _accept(self, t: float, h: float, new_state: np.ndarray, rudder: float) -> None:
+        state = new_state.tolist()
+        if not all(map(math.isfinite, state)):
+            raise FloatingPointError(f"integration from t = {t} over h = {h} gave a non-finite state")
+        self.state = new_state
+        self.rudder_applied = float(rudder)
 
     def step(self, t: float, h: float, Theta_applied: np.ndarray, d_held: np.ndarray) -> None:
         """Advance the state from t to t + h with the applied actuators held over the step."""
         Theta_applied = np.asarray(Theta_applied, dtype=float)
-        d_held = np.asarray(d_held, dtype=float)
         if self._compiled_functions():
-            new_state = self._rk4(t, self.state, np.concatenate((Theta_applied, d_held)), h)
+            rk4 = self._rk4_held
+            p = rk4.p
+            p[0:4], p[4:7] = Theta_applied, d_held
+            new_state = rk4(t, self.state, p, h)
+            self._tau_end = (new_state.tolist(), Theta_applied.tolist(), rk4.output.tolist())
         else:
+            d_held = np.asarray(d_held, dtype=float)
             new_state = integrate(lambda s, x: self.derivative(s, x, Theta_applied, d_held), t, self.state, h)
-        if not np.isfinite(new_state).all():
-            raise FloatingPointError(f"integration from t = {t} over h = {h} gave a non-finite state")
-        self.state = new_state
-        self.rudder_applied = float(Theta_applied[3])
+        self._accept(t, h, new_state, Theta_applied[3])
+
+    def advance(self, t: float, h: float, Theta_cmd, d_held, rudder_stuck: bool = False, stuck_angle: float = 0.0,
+                effectiveness=(1.0, 1.0), stuck_at_current: bool = False) -> np.ndarray:
+        """One step as the plant FMU takes it: :meth:`latch`, :meth:`applied_actuators`, :meth:`step`.
+
+        Returns the applied Theta. With CasADi the actuator chain, the integration and tau at the
+        end run as one compiled call; the numbers are those of the three methods in turn.
+        """
+        self.latch(stuck_at_current)
+        if not self._compiled_functions():
+            Theta = self.applied_actuators(Theta_cmd, rudder_stuck, stuck_angle, effectiveness, stuck_at_current)
+            self.step(t, h, Theta, d_held)
+            return Theta
+        hold, angle = self.rudder_hold(rudder_stuck, stuck_angle, stuck_at_current)
+        e1, e2 = effectiveness
+        if not (0.0 <= e1 <= 1.0 and 0.0 <= e2 <= 1.0):
+            model.effectiveness_vector(e1, e2)  # raises the model's ValueError
+        rk4 = self._rk4_chain
+        p = rk4.p
+        p[0:4] = Theta_cmd
+        p[4], p[5], p[6], p[7] = e1, e2, float(hold), angle
+        p[8:11] = d_held
+        new_state = rk4(t, self.state, p, h)
+        out = rk4.output.tolist()
+        self._accept(t, h, new_state, out[3])
+        self._tau_end = (new_state.tolist(), out[0:4], out[4:7])
+        return rk4.output[0:4].copy()
