@@ -19,9 +19,10 @@ try:
 except ImportError as exc:  # named so the host's log says what to install
     raise ImportError("AUVPlant.fmu needs the Python package 'numpy' in the host's Python") from exc
 
-from pythonfmu import DefaultExperiment
+import math
 
-from auv_model import model
+from pythonfmu import DefaultExperiment, Fmi2Causality, Real
+
 from auv_model.parameters import AUVParameters
 from fmu_common.slave import InputError, SafeSlave
 from fmu_plant.plant import AUVPlantModel, SinusoidalDisturbance
@@ -74,6 +75,7 @@ class AUVPlant(SafeSlave):
         for ch, unit, text in _CHANNELS:
             self.declare(f"tau_{ch}", "output", 0.0, f"applied actuator {text} (after saturation and fault)", unit)
         self._plant = None
+        self._real_names = {}
 
     def on_exit_initialization(self):
         params = AUVParameters(**{row["name"]: getattr(self, row["name"]) for row in AUVParameters.describe()})
@@ -92,11 +94,22 @@ class AUVPlant(SafeSlave):
             self.check_range("rudder_stuck_angle")
         for name in ("T1_effectiveness", "T2_effectiveness"):
             self.check_range(name)
-        self._plant.latch(bool(self.rudder_stuck_at_current))
-        Theta = self._plant.applied_actuators(self._Theta_cmd(), bool(self.rudder_stuck), self.rudder_stuck_angle,
-                                              self._effectiveness(), bool(self.rudder_stuck_at_current))
-        self._plant.step(t, h, Theta, np.array([self.d_X, self.d_Y, self.d_N]))
+        Theta = self._plant.advance(t, h, self._Theta_cmd(), (self.d_X, self.d_Y, self.d_N), bool(self.rudder_stuck),
+                                    self.rudder_stuck_angle, self._effectiveness(), bool(self.rudder_stuck_at_current))
         self._publish(Theta)
+
+    def first_nonfinite(self, causality):
+        """SafeSlave's check, with the Real variables of each causality listed once (it runs every step)."""
+        names = self._real_names.get(causality)
+        if names is None:
+            wanted = Fmi2Causality[causality]
+            names = self._real_names[causality] = [v.name for v in self.vars.values()
+                                                   if isinstance(v, Real) and v.causality == wanted]
+        for name in names:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                return name
+        return None
 
     def _effectiveness(self):
         return float(self.T1_effectiveness), float(self.T2_effectiveness)
@@ -105,11 +118,10 @@ class AUVPlant(SafeSlave):
         return np.array([self.T1, self.T2, self.T3, self.delta_R_cmd], dtype=float)
 
     def _publish(self, Theta_applied):
-        for name, value in zip(_STATE, self._plant.state):
-            setattr(self, name, float(value))
+        for name, value in zip(_STATE, self._plant.state.tolist()):
+            setattr(self, name, value)
         self.delta_R = float(Theta_applied[3])
-        tau = model.tau_from_Theta(self._plant.state[3], Theta_applied, self._plant.params)
-        self.tau_X, self.tau_Y, self.tau_N = (float(v) for v in tau)
+        self.tau_X, self.tau_Y, self.tau_N = self._plant.tau_applied(Theta_applied).tolist()
 
     def internal_state(self):
         if self._plant is None:
