@@ -24,7 +24,7 @@ from .integrate import MAX_SUBSTEP, rk4_step
 
 __all__ = ["substeps", "rk4_substeps", "BufferedFunction", "CompiledRK4", "casadi_available"]
 
-MAX_UNROLL = 100
+MAX_UNROLL = 50
 """Largest number of RK4 sub-steps unrolled into one SX function; longer steps call it in blocks."""
 
 
@@ -121,6 +121,7 @@ class CompiledRK4:
         self.x_end = np.zeros(n_x)
         self.output: Optional[np.ndarray] = None
         self._blocks: dict[int, tuple] = {}
+        self._substep = None
         self._last_h, self._last = None, None
         if output is not None:
             xs, ps = ca.SX.sym("x", n_x), ca.SX.sym("p", n_p)
@@ -143,7 +144,12 @@ class CompiledRK4:
         if entry is None:
             ca = self._ca
             x, p, s = ca.SX.sym("x", self.n_x), ca.SX.sym("p", self.n_p), ca.SX.sym("s", 3)
-            x_end = rk4_substeps(lambda t, xx: self._f(t, xx, p), s[0], x, s[1], n, s[2])
+            if self._substep is None:  # f is traced once; each block inlines this one sub-step n times
+                self._substep = ca.Function("rk4_substep", [x, p, s], [
+                    rk4_substeps(lambda t, xx: self._f(t, xx, p), s[0], x, s[1], 1, s[2])])
+            x_end = x
+            for k in range(n):
+                x_end = self._substep(x_end, p, ca.vertcat(s[0], s[1], s[2] + k))
             outputs, arrays = [ca.densify(x_end)], [self.x_end]
             if self._g is not None:
                 outputs.append(ca.densify(ca.vec(self._g(x_end, p))))
