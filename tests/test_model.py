@@ -74,3 +74,69 @@ def test_bad_parameters_are_refused_with_the_name():
         TABLE1.with_values(Nr=1.0)
     with pytest.raises(ValueError, match="not finite"):
         AUVParameters(m=float("nan"))
+
+
+# ------------------------------------------------------------------ compiled RK4 (auv_model.compiled)
+from auv_model.compiled import MAX_UNROLL, BufferedFunction, CompiledRK4, substeps  # noqa: E402
+from auv_model.integrate import MAX_SUBSTEP, integrate  # noqa: E402
+
+
+def _forced_rhs(t, x, p):
+    """eq. (4) with tau = B_tau(u) Theta (eq. 5) and a time-varying disturbance, numpy or CasADi."""
+    sin = ca.sin if isinstance(t, ca.SX) else np.sin
+    d = [p[4] + 0.5 * sin(0.25 * math.pi * t), p[5] + 0.3 * sin(0.2 * math.pi * t + math.pi / 2), p[6]]
+    d = ca.vertcat(*d) if isinstance(t, ca.SX) else np.array(d)
+    return model.state_derivative(x, model.tau_from_Theta(x[3], p[0:4]), d)
+
+
+@pytest.mark.parametrize("h", [MAX_SUBSTEP, 0.01, 0.0337, (2 * MAX_UNROLL + 3) * MAX_SUBSTEP, 0.0])
+def test_compiled_rk4_takes_the_substeps_and_stages_of_integrate(h):
+    """Same sub-steps, stage times and arithmetic as the numpy RK4, also across MAX_UNROLL blocks."""
+    rk4 = CompiledRK4(_forced_rhs, 6, 7)
+    x0 = np.array([1.0, -2.0, 0.3, 1.2, -0.1, 0.05])
+    p = np.array([20.0, -10.0, 80.0, 0.3, 0.2, -0.1, 0.05])
+    for t0 in (0.0, 3.7):
+        expected = integrate(lambda t, x: _forced_rhs(t, x, p), t0, x0, h)
+        np.testing.assert_allclose(rk4(t0, x0, p, h), expected, rtol=0, atol=1e-13)
+    if h > 0:
+        assert substeps(h)[0] == max(1, math.ceil(h / MAX_SUBSTEP - 1e-9))
+
+
+def test_compiled_rk4_output_is_evaluated_at_the_end_of_the_step():
+    rk4 = CompiledRK4(_forced_rhs, 6, 7, output=lambda x, p: model.tau_from_Theta(x[3], p[0:4]))
+    x0, p = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0]), np.array([5.0, 5.0, 60.0, 0.2, 0.0, 0.0, 0.0])
+    x1 = rk4(0.0, x0, p, 0.05)
+    np.testing.assert_allclose(rk4.output, model.tau_from_Theta(x1[3], p[0:4]), rtol=1e-14)
+    rk4(0.0, x0, p, 0.0)
+    np.testing.assert_allclose(rk4.output, model.tau_from_Theta(x0[3], p[0:4]), rtol=1e-14)
+
+
+def test_compiled_rk4_refuses_a_negative_or_nonfinite_step():
+    rk4 = CompiledRK4(_forced_rhs, 6, 7)
+    for h in (-0.01, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="step size"):
+            rk4(0.0, np.zeros(6), np.zeros(7), h)
+
+
+def test_buffered_function_returns_what_function_call_returns():
+    s, tau, d = ca.SX.sym("s", 6), ca.SX.sym("tau", 3), ca.SX.sym("d", 3)
+    f = ca.Function("f", [s, tau, d], [model.state_derivative(s, tau, d)])
+    fast = BufferedFunction(f)
+    x, t, w = np.array([1.0, -2.0, 0.3, 1.7, -0.2, 0.1]), np.array([50.0, 3.0, -4.0]), np.array([0.1, 0.2, 0.3])
+    first = fast(x, t, w)
+    assert np.array_equal(first, np.array(f(x, t, w)).ravel())
+    fast(2 * x, t, w)
+    assert np.array_equal(first, np.array(f(x, t, w)).ravel())  # a returned array is not the buffer
+
+
+def test_fault_functions_on_casadi_symbols_equal_their_numpy_form():
+    """saturate (eqs. 13, 6), thruster effectiveness, rudder stuck (eq. 6): the same numbers either way."""
+    T, e, hold, alpha = ca.SX.sym("T", 4), ca.SX.sym("e", 2), ca.SX.sym("hold"), ca.SX.sym("alpha")
+    chain = ca.Function("chain", [T, e, hold, alpha], [model.apply_rudder_stuck(
+        model.apply_thruster_effectiveness(model.saturate(T), e[0], e[1]), hold, alpha)])
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        cmd = np.append(rng.uniform(-300.0, 300.0, 3), rng.uniform(-1.5, 1.5))
+        eff, stuck, a = rng.uniform(0.0, 1.0, 2), bool(rng.random() < 0.5), rng.uniform(-0.5, 0.5)
+        expected = model.apply_rudder_stuck(model.apply_thruster_effectiveness(model.saturate(cmd), *eff), stuck, a)
+        assert np.array_equal(np.array(chain(cmd, eff, float(stuck), a)).ravel(), expected)

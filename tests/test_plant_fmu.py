@@ -189,3 +189,76 @@ def test_missing_numpy_fails_instantiation_naming_the_package(plant_fmu):
     assert result.returncode == 0, result.stderr
     assert "FAILED" in result.stdout
     assert "numpy" in (result.stdout + result.stderr)
+
+
+def test_compiled_plant_step_equals_numpy_rk4_under_every_fault():
+    """AUVPlantModel.advance (one compiled call) against latch / applied_actuators / numpy RK4 in turn."""
+    from fmu_plant.plant import AUVPlantModel, SinusoidalDisturbance
+
+    dist = SinusoidalDisturbance(amp=(0.5, 0.3, 0.5), omega=(0.25 * math.pi, 0.2 * math.pi, 0.5 * math.pi),
+                                 phase=(0.0, math.pi / 2, 0.0))  # eq. (38)
+    fast, slow = AUVPlantModel(disturbance=dist), AUVPlantModel(disturbance=dist, compiled=False)
+    rng = np.random.default_rng(3)
+    t = 0.0
+    for k in range(240):
+        cmd = np.append(rng.uniform(-120.0, 220.0, 3), rng.uniform(-1.0, 1.0))  # often beyond the limits
+        d_held = rng.normal(0.0, 1.0, 3)
+        faults = dict(rudder_stuck=(k // 40) % 3 == 1, stuck_angle=-0.3, stuck_at_current=(k // 60) % 2 == 1,
+                      effectiveness=(rng.uniform(0.0, 1.0), 0.0 if k > 180 else 1.0))
+        h = 0.25 if k % 40 == 39 else (0.01, 0.05, 0.003)[k % 3]  # 0.25 s: 250 sub-steps, in blocks
+        Theta_fast = fast.advance(t, h, cmd, d_held, **faults)
+        Theta_slow = slow.advance(t, h, cmd, d_held, **faults)
+        assert np.array_equal(Theta_fast, Theta_slow)
+        np.testing.assert_allclose(fast.state, slow.state, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast.tau_applied(Theta_fast), slow.tau_applied(Theta_slow), rtol=1e-12, atol=1e-12)
+        assert fast.rudder_latched == slow.rudder_latched
+        t += h
+
+
+def test_plant_effectiveness_and_stuck_at_current_match_tight_tolerance_reference(plant_fmu):
+    """T1 at half effectiveness, then the rudder frozen at the angle it had: FMU vs DOP853 (tol 1e-12)."""
+    h, stop = 0.05, 6.0
+    phases = [(0.0, 1.0, False, 0.3), (2.0, 0.5, False, 0.3), (4.0, 0.5, True, -0.4)]  # (start, e1, at_current, cmd)
+    states = []
+    with FmuInstance(plant_fmu, "plant") as p:
+        p.initialize(parameters=DIST)
+        for k in range(int(round(stop / h))):
+            start, e1, at_current, dR = [ph for ph in phases if ph[0] <= k * h + 1e-12][-1]
+            p.set({"T1": 30.0, "T2": -10.0, "T3": 80.0, "delta_R_cmd": dR, "T1_effectiveness": e1,
+                   "rudder_stuck_at_current": at_current})
+            p.do_step(k * h, h)
+            states.append([p.get(STATE)[s] for s in STATE])
+    def d_of_t(t):
+        return np.array([0.5 * math.sin(0.25 * math.pi * t), 0.3 * math.cos(0.2 * math.pi * t),
+                         0.5 * math.sin(0.5 * math.pi * t)])
+    applied = {0.0: [30.0, -10.0, 80.0, 0.3], 2.0: [15.0, -10.0, 80.0, 0.3], 4.0: [15.0, -10.0, 80.0, 0.3]}
+    x, ref = np.zeros(6), []
+    times = [(k + 1) * h for k in range(len(states))]
+    for (start, *_), end in zip(phases, [2.0, 4.0, stop]):
+        Theta = applied[start]  # from 4 s the rudder stays at the 0.3 rad it had, whatever the command
+        sol = solve_ivp(lambda t, s: model.state_derivative(s, model.tau_from_Theta(s[3], Theta), d_of_t(t)),
+                        (start, end), x, method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
+        ref += [sol.sol(t) for t in times if start < t <= end + 1e-12]
+        x = sol.y[:, -1]
+    assert np.max(np.abs(np.array(states) - np.array(ref))) < 1e-6
+
+
+def test_floor_slave_has_the_plants_inputs_and_outputs():
+    """The benchmark's do-nothing slave declares AUVPlant's inputs and outputs: names, types, start values."""
+    import importlib.util
+    from pathlib import Path
+
+    from pythonfmu import Fmi2Causality
+
+    from fmu_plant.auv_plant_slave import AUVPlant
+
+    path = Path(__file__).resolve().parent.parent / "cosim" / "studies" / "floor_slave.py"
+    spec = importlib.util.spec_from_file_location("floor_slave", path)
+    floor_slave = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(floor_slave)
+
+    def ports(slave):
+        return sorted((v.name, type(v).__name__, v.causality.name, v.start) for v in slave.vars.values()
+                      if v.causality in (Fmi2Causality.input, Fmi2Causality.output))
+    kw = dict(instance_name="i", resources="", visible=False)
+    assert ports(floor_slave.PlantFloor(**kw)) == ports(AUVPlant(**kw))
