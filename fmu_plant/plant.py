@@ -82,6 +82,13 @@ class AUVPlantModel:
     _tau: Optional[BufferedFunction] = field(default=None, init=False, repr=False, compare=False)
     _tau_end: Any = field(default=None, init=False, repr=False, compare=False)
 
+    def __getstate__(self):
+        """Copies and pickles leave the compiled functions behind (they hold raw buffer pointers): rebuilt on use."""
+        state = self.__dict__.copy()
+        for name in ("_compiled_for", "_rk4_held", "_rk4_chain", "_tau", "_tau_end"):
+            state[name] = None
+        return state
+
     def actuator_chain(self, Theta_cmd, e1, e2, hold, angle):
         """saturate (eqs. 13, 6) -> thruster effectiveness e1, e2 -> rudder held at ``angle`` if ``hold`` (eq. 6).
 

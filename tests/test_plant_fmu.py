@@ -262,3 +262,20 @@ def test_floor_slave_has_the_plants_inputs_and_outputs():
                       if v.causality in (Fmi2Causality.input, Fmi2Causality.output))
     kw = dict(instance_name="i", resources="", visible=False)
     assert ports(floor_slave.PlantFloor(**kw)) == ports(AUVPlant(**kw))
+
+
+def test_a_copied_plant_steps_like_the_original():
+    """deepcopy and pickle drop the compiled functions (raw buffers) and rebuild them: same numbers."""
+    import copy
+    import pickle
+
+    from fmu_plant.plant import AUVPlantModel
+
+    plant = AUVPlantModel()
+    plant.advance(0.0, 0.01, [10.0, -5.0, 60.0, 0.1], (0.0, 0.0, 0.0))
+    copies = [copy.deepcopy(plant), pickle.loads(pickle.dumps(plant))]
+    for k in range(1, 20):
+        for p in [plant] + copies:
+            p.advance(k * 0.01, 0.01, [10.0, -5.0, 60.0, 0.1], (0.1, 0.0, 0.0))
+    for p in copies:
+        assert np.array_equal(p.state, plant.state)
