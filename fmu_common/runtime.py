@@ -140,9 +140,17 @@ def pythonfmu_libraries(include_deleted: bool = False) -> list[str]:
     return out
 
 
-def guard_pythonfmu_exit() -> int:
+_REGISTERED: set[str] = set()   # binaries whose exit handler is registered in this process
+
+
+def guard_pythonfmu_exit(only_new: bool = False) -> int:
     """Register the exit handler of every loaded pythonfmu binary (again: the latest registration
-    runs first at exit); return how many were registered. Never raises."""
+    runs first at exit); return how many were registered. Never raises.
+
+    ``only_new``: only binaries not registered yet in this process. SafeSlave calls it so at every
+    instantiation (a host may free an instance without initialising it, and still has to exit
+    safely) and without it at the end of initialisation (after the law's extension libraries).
+    """
     if not sys.platform.startswith("linux"):
         return 0
     try:
@@ -156,9 +164,12 @@ def guard_pythonfmu_exit() -> int:
     libc.dladdr.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     count = 0
     for path in pythonfmu_libraries():
+        if only_new and path in _REGISTERED:
+            continue
         try:
             entry = _exit_handler(path, libc)
             if entry is not None and register(entry[0], None, entry[1]) == 0:
+                _REGISTERED.add(path)
                 count += 1
         except Exception:  # noqa: BLE001 - a remedy must never break the FMU
             continue

@@ -67,6 +67,8 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
         self._weak_self = weakref.ref(self)
         self._checked: Optional[tuple[str, ...]] = None
         self._real_outputs: tuple[str, ...] = ()
+        # a host may free this instance before initialising it and must still exit safely
+        guard_pythonfmu_exit(only_new=True)
 
     # ----------------------------------------------------------------- declaration
     def declare(self, name: str, causality: str, start: Any, description: str, unit: str | None = None,

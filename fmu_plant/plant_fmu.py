@@ -21,7 +21,6 @@ except ImportError as exc:  # named so the host's log says what to install
 
 from pythonfmu import DefaultExperiment
 
-from auv_model import model
 from auv_model.parameters import AUVParameters
 from fmu_common.slave import InputError, SafeSlave
 from fmu_plant.plant import AUVPlantModel, SinusoidalDisturbance
@@ -92,10 +91,8 @@ class AUVPlant(SafeSlave):
             self.check_range("rudder_stuck_angle")
         for name in ("T1_effectiveness", "T2_effectiveness"):
             self.check_range(name)
-        self._plant.latch(bool(self.rudder_stuck_at_current))
-        Theta = self._plant.applied_actuators(self._Theta_cmd(), bool(self.rudder_stuck), self.rudder_stuck_angle,
-                                              self._effectiveness(), bool(self.rudder_stuck_at_current))
-        self._plant.step(t, h, Theta, np.array([self.d_X, self.d_Y, self.d_N]))
+        Theta = self._plant.advance(t, h, self._Theta_cmd(), (self.d_X, self.d_Y, self.d_N), bool(self.rudder_stuck),
+                                    self.rudder_stuck_angle, self._effectiveness(), bool(self.rudder_stuck_at_current))
         self._publish(Theta)
 
     def _effectiveness(self):
@@ -105,11 +102,10 @@ class AUVPlant(SafeSlave):
         return np.array([self.T1, self.T2, self.T3, self.delta_R_cmd], dtype=float)
 
     def _publish(self, Theta_applied):
-        for name, value in zip(_STATE, self._plant.state):
-            setattr(self, name, float(value))
+        for name, value in zip(_STATE, self._plant.state.tolist()):
+            setattr(self, name, value)
         self.delta_R = float(Theta_applied[3])
-        tau = model.tau_from_Theta(self._plant.state[3], Theta_applied, self._plant.params)
-        self.tau_X, self.tau_Y, self.tau_N = (float(v) for v in tau)
+        self.tau_X, self.tau_Y, self.tau_N = self._plant.tau_applied(Theta_applied).tolist()
 
     def internal_state(self):
         if self._plant is None:
