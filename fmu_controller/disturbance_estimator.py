@@ -1,0 +1,316 @@
+"""Estimate of the persistent disturbance d = [d_X, d_Y, d_N] (eq. 3) and the steady-state target.
+
+Offset-free MPC in the manner of Pannocchia & Rawlings (2003) and Maeder, Borrelli & Morari
+(2009): the prediction model is augmented with a constant disturbance,
+
+    nu+ = F(nu, Theta, d),   d+ = d,                                    (eq. 4 over T, RK4)
+
+and an observer estimates d. The whole of nu = [u, v, r] is measured, so the observer is
+deadbeat on nu and low-pass on d: each sample the force that explains the one-step
+prediction error (``force_residual.ForceResidual``; ~ M (nu_k - F(nu_{k-1}, Theta, d_hat)) / T)
+is passed through a first-order filter with time constant ``time_constant``,
+
+    d_hat_k = beta d_hat_{k-1} + (1 - beta) d_inst_k,   beta = exp(-T / time_constant).
+
+This is the Luenberger observer of the augmented model with gains L_nu = I, L_d = (1 - beta) G^-1
+(G = dF/dd ~ T M^-1); its d-poles are at beta, its nu-poles at 0. Three disturbances for three
+measured outputs and G invertible satisfy the offset-free conditions of Pannocchia & Rawlings
+(rank [I - A, -G; I, 0] = 6), so at any steady state the nominal model plus d_hat reproduces
+the plant: a prediction model that is off (e.g. 30 % on the hydrodynamic coefficients) is
+absorbed into d_hat at the trim, which is what makes the MPC offset-free.
+
+The zero-mean sines of eqs. (38), (40) are attenuated, not removed: a sine of amplitude a at
+omega leaks into d_hat with amplitude a |LP(e^{j omega T})| ~ a / sqrt(1 + (omega tau)^2).
+
+Error bound (what the tube must add to its disturbance set): with e = d_c - d_hat for the
+persistent part d_c (|d_c(0) - d_hat(0)| <= ``d_persistent_bar``, |d_c'| <= ``d_rate_bar``),
+
+    |e_k| <= beta^k d_persistent_bar + T d_rate_bar (1 - beta^k) / (1 - beta)   (per channel),
+
+and the disturbance the tube sees, w = d - d_hat = HP(d_sin) + e, is bounded by
+``hp_gain`` d_bar_sin + |e| with hp_gain = ||1 - LP||_1 = 2 for any bounded d_sin
+(<= 1 for a sine after the filter's start-up transient). See docs/estimation.md.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import least_squares
+
+from auv_model import model
+from auv_model.parameters import AUVParameters, TABLE1
+from fmu_controller.force_residual import CommandHistory, ForceResidual
+from fmu_controller.signals import FaultInfo
+
+__all__ = ["DisturbanceEstimatorSettings", "DisturbanceEstimator", "SteadyStateTarget", "steady_state_target",
+           "believed_applied"]
+
+DEAD_EFFECTIVENESS = 0.01
+"""A thruster whose effectiveness is below this is not usable (the FTMPC's threshold)."""
+
+
+@dataclass(frozen=True)
+class DisturbanceEstimatorSettings:
+    """Tuning of the disturbance observer. SI units."""
+
+    sample_time: float = 0.01
+    """sampling period T [s]"""
+    time_constant: float = 2.0
+    """first-order filter time constant tau [s]: 95 % of a step in 3 tau; eq. (38)'s sines leak with
+    gain 1/sqrt(1 + (omega tau)^2) = 0.29 (d_X), 0.37 (d_Y), 0.30 (d_N)"""
+    command_delay: int = 2
+    """samples between publishing a command and the end of the interval it acts over (2: Jacobi)"""
+    d_persistent_bar: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    """a priori bound on |d_c - d_hat| at start-up or after ``reset`` [N, N, N m]"""
+    d_rate_bar: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """bound on the rate of change of the persistent disturbance [N/s, N/s, N m/s] (0: constant)"""
+    d_inst_clip: tuple[float, float, float] = (200.0, 200.0, 100.0)
+    """the instantaneous residual is clipped to +- this before filtering (outliers, start-up) [N, N, N m]"""
+    rk4_substeps: int = 2
+    """RK4 sub-steps of the one-step prediction"""
+
+    def __post_init__(self):
+        if not self.sample_time > 0 or not self.time_constant > 0:
+            raise ValueError(f"sample_time and time_constant must be > 0, got {self.sample_time}, "
+                             f"{self.time_constant}")
+        if self.command_delay < 1:
+            raise ValueError(f"command_delay must be >= 1, got {self.command_delay}")
+        for name in ("d_persistent_bar", "d_rate_bar", "d_inst_clip"):
+            v = getattr(self, name)
+            if len(v) != 3 or any(not (x >= 0) for x in v):
+                raise ValueError(f"{name} must be three values >= 0, got {v}")
+
+    @property
+    def beta(self) -> float:
+        """Filter pole exp(-T / tau)."""
+        return math.exp(-self.sample_time / self.time_constant)
+
+
+def believed_applied(Theta_cmd, delta_R_meas: float, fault: FaultInfo = FaultInfo(),
+                     p: AUVParameters = TABLE1) -> np.ndarray:
+    """Theta the controller believes acted: saturated command (eq. 13), known effectiveness, measured rudder.
+
+    Parameters
+    ----------
+    Theta_cmd : array_like, shape (4,)
+        [T1, T2, T3, delta_R_cmd] that acted over the interval [N, N, N, rad].
+    delta_R_meas : float
+        Measured rudder angle over that interval [rad] (eq. 6; a stuck rudder's alpha).
+    fault : FaultInfo
+        Known thruster effectiveness e1, e2 (the rudder is taken from the measurement).
+    """
+    Theta = model.apply_thruster_effectiveness(model.saturate(Theta_cmd, p), *fault.effectiveness)
+    Theta[3] = delta_R_meas
+    return Theta
+
+
+class DisturbanceEstimator:
+    """Observer of the persistent disturbance d_hat, shape (3,) [N, N, N m], and its error bound.
+
+    Per sample, in this order::
+
+        d_hat = est.update(nu, delta_R_meas, fault)   # nu = [u, v, r] measured now
+        ...                                           # the MPC predicts with + d_hat
+        est.published(Theta_cmd)                      # the command it publishes, shape (4,)
+    """
+
+    def __init__(self, settings: DisturbanceEstimatorSettings = DisturbanceEstimatorSettings(),
+                 params: AUVParameters = TABLE1, T_m: float = 0.0):
+        self.s, self.p = settings, params
+        self.residual = ForceResidual(params, settings.sample_time, settings.rk4_substeps)
+        self.commands = CommandHistory(settings.command_delay, (0.0, 0.0, T_m, 0.0))
+        self.d_hat = np.zeros(3)
+        self.d_inst = np.zeros(3)
+        self.error_bound = np.array(settings.d_persistent_bar, dtype=float)
+        self.nu_prev: np.ndarray | None = None
+        self.samples = 0
+
+    def update(self, nu, delta_R_meas: float, fault: FaultInfo = FaultInfo()) -> np.ndarray:
+        """Feed the measurement at t_k; returns d_hat, shape (3,) [N, N, N m].
+
+        Parameters
+        ----------
+        nu : array_like, shape (3,)
+            [u, v, r] measured at t_k [m/s, m/s, rad/s].
+        delta_R_meas : float
+            Rudder angle measured at t_k (applied over [t_{k-1}, t_k]) [rad].
+        fault : FaultInfo
+            What the controller knows of the thrusters' effectiveness (the same as the MPC uses).
+        """
+        nu = np.asarray(nu, dtype=float)
+        if nu.shape != (3,) or not np.all(np.isfinite(nu)) or not math.isfinite(delta_R_meas):
+            raise ValueError(f"nu must be 3 finite values and delta_R_meas finite, got {nu}, {delta_R_meas}")
+        if self.nu_prev is not None:
+            Theta = believed_applied(self.commands.acting(), delta_R_meas, fault, self.p)
+            clip = np.asarray(self.s.d_inst_clip)
+            self.d_inst = np.clip(self.residual(self.nu_prev, nu, Theta, self.d_hat), -clip, clip)
+            beta = self.s.beta
+            self.d_hat = beta * self.d_hat + (1.0 - beta) * self.d_inst
+            self.error_bound = beta * self.error_bound + self.s.sample_time * np.asarray(self.s.d_rate_bar)
+            self.samples += 1
+        self.nu_prev = nu
+        return self.d_hat.copy()
+
+    def published(self, Theta_cmd) -> None:
+        """Record the command [T1, T2, T3, delta_R_cmd] the controller has just published, shape (4,)."""
+        self.commands.published(Theta_cmd)
+
+    def reset(self, d_hat=None) -> None:
+        """Restart the error bound at ``d_persistent_bar`` (e.g. when what is known of the actuators
+        changes and the model error absorbed so far no longer applies); optionally set d_hat."""
+        if d_hat is not None:
+            self.d_hat = np.asarray(d_hat, dtype=float).reshape(3).copy()
+        self.error_bound = np.array(self.s.d_persistent_bar, dtype=float)
+
+    def disturbance_bound(self, d_bar_sin, hp_gain: float = 2.0) -> np.ndarray:
+        """Per-channel bound of w = d - d_hat that the tube must cover, shape (3,) [N, N, N m].
+
+        ``hp_gain`` d_bar_sin + error_bound: the zero-mean part of d passes the observer's
+        high-pass 1 - LP (L1 gain 2 for any bounded signal; a pure sine after start-up: below 1).
+        """
+        return hp_gain * np.abs(np.asarray(d_bar_sin, dtype=float)) + self.error_bound
+
+    def to_dict(self) -> dict:
+        return {"d_hat": self.d_hat.tolist(), "d_inst": self.d_inst.tolist(),
+                "error_bound": self.error_bound.tolist(), "samples": self.samples,
+                "nu_prev": None if self.nu_prev is None else self.nu_prev.tolist(),
+                "commands": self.commands.to_dict()}
+
+    def load(self, d: dict) -> None:
+        self.d_hat, self.d_inst = np.array(d["d_hat"], dtype=float), np.array(d["d_inst"], dtype=float)
+        self.error_bound = np.array(d["error_bound"], dtype=float)
+        self.samples = int(d["samples"])
+        self.nu_prev = None if d["nu_prev"] is None else np.array(d["nu_prev"], dtype=float)
+        self.commands.load(d["commands"])
+
+
+# ---------------------------------------------------------------------------- steady-state target
+@dataclass(frozen=True)
+class SteadyStateTarget:
+    """The actuator trim that holds the heading (r = 0) against d_hat.
+
+    Theta is the *command* [T1, T2, T3, delta_R] [N, N, N, rad] (a thruster's command is its
+    force divided by its effectiveness; a stuck rudder at alpha, a dead thruster at 0).
+    """
+
+    Theta: np.ndarray
+    v: float
+    """steady sway speed [m/s] (0 unless the actuators cannot hold sway too)"""
+    exists: bool
+    """a trim with r = 0 exists within |T_i| <= T_max, |delta_R| <= delta_max"""
+    reason: str
+    """empty when it exists; else why not"""
+    residual: np.ndarray
+    """[sway force, yaw moment] left unbalanced at the closest trim, shape (2,) [N, N m]"""
+    usable: tuple[str, ...]
+    """the actuators optimised, e.g. ("T1", "T2", "delta_R")"""
+
+    @property
+    def sway_drifts(self) -> bool:
+        return abs(self.v) > 1e-6
+
+
+_NAMES = {0: "T1", 1: "T2", 3: "delta_R"}
+
+
+def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInfo(),
+                        p: AUVParameters = TABLE1, v_scale: float = 0.01, tol: float = 1e-3) -> SteadyStateTarget:
+    """Trim of the lateral dynamics (sway and yaw rows of eq. 4 at r = 0, u held) with d = d_hat.
+
+    With r = 0 the rows are (eqs. 3-5, 9)::
+
+        0 = tau_Y + d_Y + (Y_v + Y_|v|v |v|) v          (sway)
+        0 = tau_N + d_N - (m22 - m11) u v               (yaw)
+        tau = B_tau(u) diag(e) Theta_sel + tau_c        (eq. 5; tau_c: T3 = Tm, stuck rudder, eq. 9)
+
+    Unknowns: the usable actuators Theta_sel (T1, T2 with e_i >= 0.01; delta_R unless stuck) and v.
+    Two stages, heading first:
+
+    1. v = 0 (heading and sway held): the rows are linear in Theta_sel; the least-effort trim
+       (Bryson-scaled, 1/range^2) with both rows as equalities and the actuator bounds is a QP
+       of at most 3 variables (CasADi ``conic`` with DAQP), whose infeasibility is the signal
+       for stage 2.
+    2. v free (sway drifts; e.g. one lateral thruster left against a stuck rudder, where the
+       C(nu) moment (m22 - m11) u v turns part of its yaw moment back): the sway row is
+       nonlinear in v (the |v| v damping), so ``lsq_linear`` does not apply; a bounded
+       ``scipy.optimize.least_squares`` (trust-region reflective) on the two rows, with a small
+       weight on v and on effort, gives the trim, or when none exists the closest one, whose
+       residual says why.
+
+    Parameters
+    ----------
+    d_hat : array_like, shape (3,)
+        Estimated persistent disturbance [N, N, N m].
+    u : float
+        Surge speed held over the trim [m/s].
+    T_m : float
+        Main-thruster force T3 [N].
+    fault : FaultInfo
+        Known actuator state: rudder stuck at alpha, effectiveness e1, e2.
+    v_scale : float
+        Sway speed [m/s] traded against full-range actuator effort.
+    tol : float
+        Row residual [N, N m] above which no trim is said to exist.
+    """
+    d_hat = np.asarray(d_hat, dtype=float)
+    e = model.effectiveness_vector(*fault.effectiveness)
+    usable = [i for i in (0, 1) if e[i] >= DEAD_EFFECTIVENESS] + ([] if fault.rudder_stuck else [3])
+    names = tuple(_NAMES[i] for i in usable)
+    m11, m22 = p.m - p.X_udot, p.m - p.Y_vdot
+    Bt = model.B_tau(u, p)[1:, :] * e                       # [F_Y, N] rows, effective columns
+    Theta_fixed = np.array([0.0, 0.0, T_m, fault.alpha if fault.rudder_stuck else 0.0])
+    c = Bt @ Theta_fixed + d_hat[1:]                         # known force: tau_c (eq. 9) + d_hat
+    lo, hi = np.array(p.Theta_min)[usable], np.array(p.Theta_max)[usable]
+    ranges = np.maximum(np.abs(lo), np.abs(hi))
+    B = Bt[:, usable]
+
+    def rows(x):
+        th, v = x[:-1], x[-1]
+        tau = B @ th + c
+        return np.array([tau[0] + (p.Y_v + p.Y_vv * abs(v)) * v, tau[1] - (m22 - m11) * u * v])
+
+    x = None
+    if usable:
+        th = _least_effort_trim(B, -c, lo, hi, ranges)
+        if th is not None:
+            x = np.append(th, 0.0)
+    if x is None:
+        def res(x):
+            return np.concatenate([rows(x), [1e-4 * x[-1] / v_scale], 1e-4 * x[:-1] / ranges])
+        sol = least_squares(res, np.zeros(len(usable) + 1), bounds=(np.append(lo, -np.inf), np.append(hi, np.inf)),
+                            method="trf", x_scale=np.append(ranges, v_scale), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        x = sol.x
+    r = rows(x)
+    Theta = Theta_fixed.copy()
+    Theta[usable] = x[:-1]
+    exists = bool(np.all(np.abs(r) <= tol))
+    reason = ""
+    if not usable:
+        reason = "no usable actuator: both thrusters dead and the rudder stuck"
+    elif not exists:
+        at = [n for n, xi, a, b in zip(names, x[:-1], lo, hi) if min(xi - a, b - xi) <= 1e-6 * (b - a)]
+        reason = (f"no trim within the limits: {', '.join(at) if at else 'the actuators'} at the limit, "
+                  f"{r[1]:+.3g} N m of yaw moment and {r[0]:+.3g} N of sway force left unbalanced "
+                  f"(usable: {', '.join(names)})")
+    return SteadyStateTarget(Theta, float(x[-1]), exists, reason, r, names)
+
+
+def _least_effort_trim(B: np.ndarray, b: np.ndarray, lo, hi, ranges) -> np.ndarray | None:
+    """min 1/2 Theta' diag(1/ranges^2) Theta  s.t.  B Theta = b, lo <= Theta <= hi; None if infeasible."""
+    n = B.shape[1]
+    key = n
+    if key not in _QP_CACHE:
+        _QP_CACHE[key] = ca.conic("trim", "daqp", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(2, n)},
+                                  {"error_on_fail": False})
+    solver = _QP_CACHE[key]
+    sol = solver(h=np.diag(1.0 / ranges ** 2), g=np.zeros(n), a=B, lba=b, uba=b, lbx=lo, ubx=hi)
+    x = np.array(sol["x"]).ravel()
+    if not solver.stats()["success"] or not np.all(np.isfinite(x)) or np.max(np.abs(B @ x - b)) > 1e-6:
+        return None
+    return x
+
+
+_QP_CACHE: dict = {}
