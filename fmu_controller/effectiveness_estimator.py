@@ -1,0 +1,216 @@
+"""Online estimate of the auxiliary thrusters' effectiveness e1, e2 in [0, 1] and their fault detection.
+
+Regression (sway and yaw rows of the force residual, ``force_residual.ForceResidual`` with
+e = 1, d = 0 and the measured rudder angle, so a stuck rudder's force, eq. 9, is already
+explained by the model)::
+
+    y_k = [F_Y, N]_res = Phi_k theta + w_k,
+    Phi_k = [[T1,      T2,      1, 0],          theta = [e1 - 1, e2 - 1, b_Y, b_N]
+             [L1 T1,  -L2 T2,   0, 1]]          (eq. 5: B_tau columns of T1, T2; L1 = L2 = 0.67 m)
+
+with T_i the saturated commands that acted (eq. 13) and b = [b_Y, b_N] the persistent disturbance
+and model error (a constant force is otherwise indistinguishable from a lost thrust at a
+constant command). Recursive least squares with exponential forgetting lambda, rows weighted by
+1 / sigma (the zero-mean disturbance bounds of eq. 38), covariance capped at its initial value
+(no wind-up in unexcited directions).
+
+Observability: e_i is only seen through the *variation* of T_i within the forgetting memory
+(the bias absorbs a constant T_i). A thruster is "excited" when the exponentially weighted
+standard deviation of its command over that memory is at least ``excitation_std``; otherwise
+its parameter is frozen (its row and column of P untouched, e_i held) and ``observable[i]`` is
+False. An idle thruster cannot be observed.
+
+The rudder: the force residual uses the measured angle ``delta_R_meas`` (the angle applied over
+the interval), so a stuck rudder's force is subtracted from its first stuck sample on. The angle
+residual |delta_R_meas - sat(delta_R_cmd)| is what tells the two faults apart: samples where it
+exceeds ``rudder_residual_tol`` (the rudder is not where it was told) are skipped until the
+rudder is known to be stuck (``rudder_known_stuck``), because until then the thrusters'
+commands react to an unexplained moment and the regression is correlated with it.
+
+Detection: thruster i is declared faulty when e_hat_i < ``threshold`` on ``persistence``
+consecutive samples in which it is excited; the flag latches. ``reported`` is e_hat quantised to
+``report_resolution`` (with hysteresis), 1 until detection, so a controller builds one mode per
+fault, not one per sample.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from auv_model import model
+from auv_model.parameters import AUVParameters, TABLE1
+from fmu_controller.force_residual import CommandHistory, ForceResidual
+
+__all__ = ["EffectivenessEstimatorSettings", "EffectivenessEstimator"]
+
+
+@dataclass(frozen=True)
+class EffectivenessEstimatorSettings:
+    """Tuning of the thruster-effectiveness estimator. SI units."""
+
+    sample_time: float = 0.01
+    """sampling period T [s]"""
+    command_delay: int = 2
+    """samples between publishing a command and the end of the interval it acts over (2: Jacobi)"""
+    forgetting: float = 0.995
+    """RLS forgetting factor lambda per sample: memory T / (1 - lambda) = 2 s at T = 0.01 s"""
+    sigma: tuple[float, float] = (0.3, 0.5)
+    """row scales of the residual [N, N m]: the zero-mean disturbance bounds d_bar_Y, d_bar_N of eq. (38)"""
+    P0: tuple[float, float, float, float] = (0.25, 0.25, 1e4, 1e4)
+    """initial covariance of theta = [e1 - 1, e2 - 1, b_Y, b_N] (scaled rows: dimensionless, N^2, (N m)^2)"""
+    excitation_std: float = 2.0
+    """a thruster's command must vary with at least this standard deviation over the memory [N]"""
+    threshold: float = 0.8
+    """e_hat_i below this is a fault"""
+    persistence: int = 20
+    """consecutive excited samples below the threshold before the fault is declared"""
+    rudder_residual_tol: float = math.radians(0.25)
+    """|delta_R_meas - sat(cmd)| above this: the rudder does not follow (skip until known stuck) [rad]"""
+    report_resolution: float = 0.05
+    """quantum of the reported effectiveness after detection (hysteresis of one quantum)"""
+    rk4_substeps: int = 2
+    """RK4 sub-steps of the one-step prediction"""
+
+    def __post_init__(self):
+        if not (0.0 < self.forgetting <= 1.0):
+            raise ValueError(f"forgetting must lie in (0, 1], got {self.forgetting}")
+        if not self.sample_time > 0 or self.command_delay < 1 or self.persistence < 1:
+            raise ValueError("need sample_time > 0, command_delay >= 1 and persistence >= 1")
+        if not (0.0 < self.threshold < 1.0):
+            raise ValueError(f"threshold must lie in (0, 1), got {self.threshold}")
+        if min(self.sigma) <= 0 or min(self.P0) <= 0 or self.excitation_std < 0 or self.report_resolution <= 0:
+            raise ValueError("sigma, P0 and report_resolution must be > 0, excitation_std >= 0")
+
+
+class EffectivenessEstimator:
+    """RLS estimate of [e1, e2] with excitation check and latched detection.
+
+    Per sample, in this order::
+
+        est.update(t, nu, delta_R_meas, rudder_known_stuck)   # measurement at t_k
+        fault = FaultInfo(..., *est.reported)                 # what the law may use
+        est.published(Theta_cmd)                              # the command it publishes, shape (4,)
+    """
+
+    def __init__(self, settings: EffectivenessEstimatorSettings = EffectivenessEstimatorSettings(),
+                 params: AUVParameters = TABLE1, T_m: float = 0.0):
+        self.s, self.p = settings, params
+        self.residual = ForceResidual(params, settings.sample_time, settings.rk4_substeps)
+        self.commands = CommandHistory(settings.command_delay, (0.0, 0.0, T_m, 0.0))
+        self.P_max = np.diag(np.asarray(settings.P0, dtype=float))
+        self.theta = np.zeros(4)
+        self.P = self.P_max.copy()
+        self.mean = np.zeros(2)          # exponentially weighted mean of T1, T2 commands [N]
+        self.var = np.zeros(2)           # ... and variance [N^2]
+        self.below = np.zeros(2, dtype=int)
+        self.detected = np.zeros(2, dtype=bool)
+        self.detection_time = np.full(2, math.nan)
+        self.reported = np.ones(2)
+        self.observable = np.zeros(2, dtype=bool)
+        self.nu_prev: np.ndarray | None = None
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """[e1_hat, e2_hat], each clipped to [0, 1], shape (2,)."""
+        return np.clip(1.0 + self.theta[:2], 0.0, 1.0)
+
+    @property
+    def bias(self) -> np.ndarray:
+        """[b_Y, b_N]: persistent sway force and yaw moment the regression attributes to no thruster [N, N m]."""
+        return self.theta[2:].copy()
+
+    def _regressor(self, T12: np.ndarray) -> np.ndarray:
+        T1, T2 = T12
+        return np.array([[T1, T2, 1.0, 0.0], [self.p.L1 * T1, -self.p.L2 * T2, 0.0, 1.0]])
+
+    def update(self, t: float, nu, delta_R_meas: float, rudder_known_stuck: bool = False) -> np.ndarray:
+        """Feed the measurement at t_k [s]; returns ``reported`` [e1, e2], shape (2,).
+
+        Parameters
+        ----------
+        t : float
+            Sample time t_k [s] (only recorded as the detection time).
+        nu : array_like, shape (3,)
+            [u, v, r] measured at t_k [m/s, m/s, rad/s].
+        delta_R_meas : float
+            Rudder angle measured at t_k, applied over [t_{k-1}, t_k] [rad].
+        rudder_known_stuck : bool
+            The rudder detector (or oracle) has declared the rudder stuck.
+        """
+        nu = np.asarray(nu, dtype=float)
+        if nu.shape != (3,) or not np.all(np.isfinite(nu)) or not math.isfinite(delta_R_meas):
+            raise ValueError(f"nu must be 3 finite values and delta_R_meas finite, got {nu}, {delta_R_meas}")
+        if self.nu_prev is None:
+            self.nu_prev = nu
+            return self.reported.copy()
+        s = self.s
+        cmd = model.saturate(self.commands.acting(), self.p)
+        T12 = cmd[:2]
+        lam = s.forgetting
+        self.mean = lam * self.mean + (1 - lam) * T12
+        self.var = lam * self.var + (1 - lam) * (T12 - self.mean) ** 2
+        self.observable = np.sqrt(self.var) >= s.excitation_std
+        rudder_follows = abs(delta_R_meas - cmd[3]) <= s.rudder_residual_tol
+        if rudder_follows or rudder_known_stuck:
+            Theta = np.array([T12[0], T12[1], cmd[2], delta_R_meas])
+            y = self.residual(self.nu_prev, nu, Theta)[1:] / np.asarray(s.sigma)
+            self._rls(self._regressor(T12) / np.asarray(s.sigma)[:, None], y)
+        self.nu_prev = nu
+        self._detect(t)
+        return self.reported.copy()
+
+    def _rls(self, Phi: np.ndarray, y: np.ndarray) -> None:
+        """One RLS step with forgetting on the active parameters (frozen: unexcited thrusters)."""
+        act = [i for i in range(2) if self.observable[i]] + [2, 3]
+        frozen = [i for i in range(2) if not self.observable[i]]
+        y = y - Phi[:, frozen] @ self.theta[frozen]
+        Ph, Pa = Phi[:, act], self.P[np.ix_(act, act)]
+        S = self.s.forgetting * np.eye(2) + Ph @ Pa @ Ph.T
+        K = np.linalg.solve(S, Ph @ Pa).T                       # (n_act, 2)
+        self.theta[act] += K @ (y - Ph @ self.theta[act])
+        Pa = (Pa - K @ Ph @ Pa) / self.s.forgetting
+        Pa = 0.5 * (Pa + Pa.T)
+        w, V = np.linalg.eigh(Pa)                               # cap: no wind-up where nothing is learnt
+        cap = np.diag(self.P_max)[act].max()
+        Pa = (V * np.clip(w, 1e-12, cap)) @ V.T
+        self.P[np.ix_(act, act)] = Pa
+
+    def _detect(self, t: float) -> None:
+        s, e = self.s, self.estimate
+        for i in range(2):
+            if self.observable[i] and e[i] < s.threshold:
+                self.below[i] += 1
+            elif self.observable[i]:
+                self.below[i] = 0
+            if not self.detected[i] and self.below[i] >= s.persistence:
+                self.detected[i] = True
+                self.detection_time[i] = t
+            if self.detected[i] and self.observable[i]:
+                q = s.report_resolution
+                if abs(e[i] - self.reported[i]) > q or self.reported[i] == 1.0:
+                    self.reported[i] = min(1.0, max(0.0, round(e[i] / q) * q))
+
+    def published(self, Theta_cmd) -> None:
+        """Record the command [T1, T2, T3, delta_R_cmd] the controller has just published, shape (4,)."""
+        self.commands.published(Theta_cmd)
+
+    def to_dict(self) -> dict:
+        return {"theta": self.theta.tolist(), "P": self.P.tolist(), "mean": self.mean.tolist(),
+                "var": self.var.tolist(), "below": self.below.tolist(), "detected": self.detected.tolist(),
+                "detection_time": self.detection_time.tolist(), "reported": self.reported.tolist(),
+                "observable": self.observable.tolist(),
+                "nu_prev": None if self.nu_prev is None else self.nu_prev.tolist(),
+                "commands": self.commands.to_dict()}
+
+    def load(self, d: dict) -> None:
+        self.theta, self.P = np.array(d["theta"], dtype=float), np.array(d["P"], dtype=float)
+        self.mean, self.var = np.array(d["mean"], dtype=float), np.array(d["var"], dtype=float)
+        self.below = np.array(d["below"], dtype=int)
+        self.detected = np.array(d["detected"], dtype=bool)
+        self.detection_time = np.array(d["detection_time"], dtype=float)
+        self.reported = np.array(d["reported"], dtype=float)
+        self.observable = np.array(d["observable"], dtype=bool)
+        self.nu_prev = None if d["nu_prev"] is None else np.array(d["nu_prev"], dtype=float)
+        self.commands.load(d["commands"])
