@@ -29,7 +29,8 @@ commands react to an unexplained moment and the regression is correlated with it
 
 Detection: thruster i is declared faulty when e_hat_i < ``threshold`` on ``persistence``
 consecutive samples in which it is excited; the flag latches. ``reported`` is e_hat quantised to
-``report_resolution`` (with hysteresis), 1 until detection, so a controller builds one mode per
+``report_resolution``, moved only when the estimate is 3/4 of a quantum away (so
+|reported - estimate| < 0.75 quantum), 1 until detection, so a controller builds one mode per
 fault, not one per sample.
 """
 from __future__ import annotations
@@ -69,7 +70,7 @@ class EffectivenessEstimatorSettings:
     rudder_residual_tol: float = math.radians(0.25)
     """|delta_R_meas - sat(cmd)| above this: the rudder does not follow (skip until known stuck) [rad]"""
     report_resolution: float = 0.05
-    """quantum of the reported effectiveness after detection (hysteresis of one quantum)"""
+    """quantum of the reported effectiveness after detection; it moves when the estimate is 3/4 of a quantum away"""
     rk4_substeps: int = 2
     """RK4 sub-steps of the one-step prediction"""
 
@@ -189,7 +190,7 @@ class EffectivenessEstimator:
                 self.detection_time[i] = t
             if self.detected[i] and self.observable[i]:
                 q = s.report_resolution
-                if abs(e[i] - self.reported[i]) > q or self.reported[i] == 1.0:
+                if abs(e[i] - self.reported[i]) >= 0.75 * q or self.reported[i] == 1.0:
                     self.reported[i] = min(1.0, max(0.0, round(e[i] / q) * q))
 
     def published(self, Theta_cmd) -> None:

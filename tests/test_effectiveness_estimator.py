@@ -1,0 +1,87 @@
+"""Thruster effectiveness estimator: detection delay, accuracy, no false alarms, observability."""
+import numpy as np
+import pytest
+
+from fmu_controller.effectiveness_estimator import EffectivenessEstimator, EffectivenessEstimatorSettings
+from tests.estimation_runs import STUCK_AT, T_M, case1_run, case2_turn_run, replay
+
+BIAS = (0.0, 1.0, 3.0)
+
+
+def _run(df, settings=EffectivenessEstimatorSettings(), rudder_known=True):
+    est = EffectivenessEstimator(settings, T_m=T_M)
+    hist = [(row.time, *e.estimate, *e.observable) for row, e in replay(df, est, rudder_known=rudder_known)]
+    return np.array(hist), est
+
+
+@pytest.mark.parametrize("bias", [(0.0, 0.0, 0.0), BIAS], ids=["eq38", "eq38+bias"])
+def test_T2_at_half_is_detected_within_0p5s_of_coming_into_use_and_within_10pct(bias):
+    """Case 1 (detect): at 1.5 s the rudder sticks at 15 deg and T2 drops to 0.5; from then the
+    thrusters carry the yaw moment (T2 ~ -15..-30 N), before that they idle (|T| < 3 N)."""
+    hist, est = _run(case1_run(stuck=True, T2_effectiveness=0.5, bias=bias))
+    assert est.detected[1] and not est.detected[0]
+    delay = est.detection_time[1] - STUCK_AT
+    assert 0.0 < delay <= 0.5
+    assert abs(est.estimate[1] - 0.5) <= 0.05                         # within 10 % of 0.5
+    after = hist[:, 0] >= est.detection_time[1]
+    assert np.max(np.abs(hist[after, 2] - 0.5)) <= 0.05
+    assert abs(est.reported[1] - est.estimate[1]) < 0.75 * 0.05 and est.reported[1] in (0.45, 0.5, 0.55)
+    assert est.estimate[0] > 0.9
+
+
+@pytest.mark.parametrize("run", [
+    pytest.param(lambda: case1_run(stuck=False), id="case1-healthy"),
+    pytest.param(lambda: case1_run(stuck=False, bias=BIAS), id="case1-healthy+bias"),
+    pytest.param(lambda: case1_run(stuck=True), id="case1-rudder-stuck"),
+    pytest.param(lambda: case1_run(stuck=True, bias=BIAS), id="case1-rudder-stuck+bias"),
+    pytest.param(lambda: case2_turn_run(), id="case2-turn"),
+])
+def test_no_false_alarm_with_healthy_thrusters(run):
+    hist, est = _run(run())
+    assert not est.detected.any()
+    assert np.all(hist[:, 1:3] > 0.9)
+
+
+def test_stuck_rudder_is_not_taken_for_a_T2_fault_even_before_it_is_detected():
+    """The measured rudder angle explains the stuck rudder's force (eq. 9), so a detector that never
+    latches (rudder_known_stuck always False) changes nothing: no T2 alarm."""
+    _, est = _run(case1_run(stuck=True), rudder_known=False)
+    assert not est.detected.any() and est.estimate[1] > 0.9
+
+
+@pytest.mark.parametrize("e2, detected", [(0.72, True), (0.88, False)])
+def test_effectiveness_on_either_side_of_the_0p8_threshold(e2, detected):
+    _, est = _run(case1_run(stuck=True, T2_effectiveness=e2))
+    assert bool(est.detected[1]) is detected
+    assert abs(est.estimate[1] - e2) <= 0.05
+
+
+def test_an_idle_thruster_cannot_be_observed_and_its_estimate_freezes():
+    """No rudder fault: the healthy MPC keeps |T_i| below a few N, the excitation check fails, and a
+    T2 at half effectiveness from t = 0 stays unseen: estimate 1, observable False, no detection."""
+    hist, est = _run(case1_run(stuck=False, T2_effectiveness=0.5))
+    assert not hist[:, 3:5].any()
+    assert np.all(hist[:, 1:3] == 1.0) and not est.detected.any()
+
+
+def test_state_round_trip_continues_identically():
+    df = case1_run(stuck=True, T2_effectiveness=0.5)
+    a, b = EffectivenessEstimator(T_m=T_M), EffectivenessEstimator(T_m=T_M)
+    for _ in replay(df.iloc[:170], a):
+        pass
+    b.load(a.to_dict())
+    prev = df.iloc[169].delta_R_applied
+    for row in df.iloc[170:260].itertuples(index=False):
+        for est in (a, b):
+            est.update(row.time, np.array([row.u, row.v, row.r]), prev, bool(row.fault_detected))
+            est.published([row.T1, row.T2, T_M, row.delta_R_cmd])
+        prev = row.delta_R_applied
+    np.testing.assert_array_equal(a.theta, b.theta)
+    np.testing.assert_array_equal(a.detected, b.detected)
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="forgetting"):
+        EffectivenessEstimatorSettings(forgetting=1.5)
+    with pytest.raises(ValueError, match="threshold"):
+        EffectivenessEstimatorSettings(threshold=1.0)
