@@ -60,7 +60,7 @@ class DisturbanceEstimatorSettings:
     """sampling period T [s]"""
     time_constant: float = 2.0
     """first-order filter time constant tau [s]: 95 % of a step in 3 tau; eq. (38)'s sines leak with
-    gain 1/sqrt(1 + (omega tau)^2) = 0.29 (d_X), 0.37 (d_Y), 0.30 (d_N)"""
+    gain 1/sqrt(1 + (omega tau)^2) = 0.54 (d_X), 0.62 (d_Y), 0.30 (d_N)"""
     command_delay: int = 2
     """samples between publishing a command and the end of the interval it acts over (2: Jacobi)"""
     d_persistent_bar: tuple[float, float, float] = (10.0, 10.0, 10.0)
