@@ -29,6 +29,7 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+from .settings import setting_rows
 from .runtime import guard_pythonfmu_exit
 from .units import base_unit_attributes
 
@@ -108,8 +109,7 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
 
     def declare_settings(self, settings_cls, prefix: str = "", skip: tuple[str, ...] = ()) -> None:
         """Declare one parameter per FMU setting of the dataclass ``settings_cls``
-        (``fmu_controller.settings.setting``): name, default, doc, unit and range come from the field."""
-        from fmu_controller.settings import setting_rows   # noqa: PLC0415 - bundled with every FMU
+        (:func:`fmu_common.settings.setting`): name, default, doc, unit and range come from the field."""
         for row in setting_rows(settings_cls):
             if row["name"] in skip:
                 continue

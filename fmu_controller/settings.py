@@ -1,8 +1,8 @@
 """Controller settings: each setting is declared once, with its doc, unit and range.
 
-A setting is a dataclass field made with :func:`setting`; its metadata carries ``doc``, ``unit``,
-``min``, ``max`` and ``fmu`` (the FMU variable's name, or None when the setting is not an FMU
-parameter). The controller FMUs generate their parameters, with min/max in modelDescription.xml,
+A setting is a dataclass field made with :func:`fmu_common.settings.setting`; its metadata
+carries ``doc``, ``unit``, ``min``, ``max`` and ``fmu`` (the FMU variable's name, or None when the
+setting is not an FMU parameter). The controller FMUs generate their parameters, with min/max in modelDescription.xml,
 from these fields (``fmu_common.slave.SafeSlave.declare_settings``), so a master can refuse
 ``horizon = 0`` or ``Tm = 225`` from the model description before a run, and the FMU refuses them
 at initialisation with the same range.
@@ -10,37 +10,14 @@ at initialisation with the same range.
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, dataclass, field, fields
-from typing import Any
+from dataclasses import dataclass
 
-__all__ = ["setting", "setting_rows", "ControllerSettings", "MPCSettings", "WEIGHT_MAX"]
+from fmu_common.settings import check_ranges, setting
+
+__all__ = ["ControllerSettings", "MPCSettings", "WEIGHT_MAX"]
 
 WEIGHT_MAX = 1e12
 """Largest weight accepted (a weight of 1e300 overflows the QP's matrices)."""
-
-
-def setting(default: Any, doc: str, unit: str | None = None, min: float | None = None,  # noqa: A002
-            max: float | None = None, fmu: str | None | type(MISSING) = MISSING) -> Any:  # noqa: A002
-    """A dataclass field carrying its doc, unit, range and FMU name (default: the field's name)."""
-    meta = {"doc": doc, "unit": unit, "min": min, "max": max, "fmu": fmu}
-    if isinstance(default, (tuple, list, dict)):
-        return field(default_factory=lambda: default, metadata=meta) if not isinstance(default, tuple) \
-            else field(default=default, metadata=meta)
-    return field(default=default, metadata=meta)
-
-
-def setting_rows(cls) -> list[dict[str, Any]]:
-    """One row per FMU setting of dataclass ``cls``: field, name, default, doc, unit, min, max."""
-    rows = []
-    for f in fields(cls):
-        if "doc" not in f.metadata:
-            continue
-        name = f.name if f.metadata["fmu"] is MISSING else f.metadata["fmu"]
-        if name is None:
-            continue
-        rows.append({"field": f.name, "name": name, "default": f.default, **{k: f.metadata[k]
-                     for k in ("doc", "unit", "min", "max")}})
-    return rows
 
 
 @dataclass(frozen=True)
@@ -60,13 +37,7 @@ class ControllerSettings:
     d_bar_N: float = setting(0.5, "disturbance bound |d_N| <= d_bar_N", "N.m", 0.0, 1e4)
 
     def __post_init__(self):
-        for row in setting_rows(type(self)):
-            value = getattr(self, row["field"])
-            if isinstance(value, bool) or isinstance(value, str):
-                continue
-            if not math.isfinite(value) or (row["min"] is not None and value < row["min"]) \
-                    or (row["max"] is not None and value > row["max"]):
-                raise ValueError(f"{row['name']} = {value!r} is outside its range [{row['min']}, {row['max']}]")
+        check_ranges(self)
         if self.fault_info not in ("detect", "oracle"):
             raise ValueError(f"fault_info = {self.fault_info!r}; use 'detect' or 'oracle'")
 

@@ -19,11 +19,14 @@ try:
 except ImportError as exc:  # named so the host's log says what to install
     raise ImportError("AUVPlant.fmu needs the Python package 'numpy' in the host's Python") from exc
 
+from dataclasses import fields
+
 from pythonfmu import DefaultExperiment
 
 from auv_model.parameters import AUVParameters
 from fmu_common.slave import InputError, SafeSlave
 from fmu_plant.plant import AUVPlantModel, SinusoidalDisturbance
+from fmu_plant.settings import PlantSettings
 
 _STATE = ("x", "y", "psi", "u", "v", "r")
 _STATE_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")
@@ -58,12 +61,7 @@ class AUVPlant(SafeSlave):
         self.declare("T2_effectiveness", "input", 1.0,
                      "effectiveness of thruster T2: applied T2 = effectiveness * saturated command (0 = dead)",
                      "1", min=0.0, max=1.0)
-        for name, unit, text in zip(_STATE, _STATE_UNITS, _STATE_TEXT):
-            self.declare(f"{name}0", "parameter", 0.0, f"initial {text}", unit)
-        for ch, unit, text in _CHANNELS:
-            self.declare(f"dist_{ch}_amp", "parameter", 0.0, f"built-in sinusoidal disturbance amplitude, {text}", unit)
-            self.declare(f"dist_{ch}_omega", "parameter", 0.0, f"built-in disturbance angular frequency, {text}", "rad/s")
-            self.declare(f"dist_{ch}_phase", "parameter", 0.0, f"built-in disturbance phase, {text}", "rad")
+        self.declare_settings(PlantSettings)
         for row in AUVParameters.describe():
             self.declare(row["name"], "parameter", float(row["value"]),
                          f"{row['description']} [source: {row['source']}]", row["unit"])
@@ -76,11 +74,10 @@ class AUVPlant(SafeSlave):
 
     def on_exit_initialization(self):
         params = AUVParameters(**{row["name"]: getattr(self, row["name"]) for row in AUVParameters.describe()})
-        disturbance = SinusoidalDisturbance(
-            amp=tuple(getattr(self, f"dist_{c}_amp") for c, _, _ in _CHANNELS),
-            omega=tuple(getattr(self, f"dist_{c}_omega") for c, _, _ in _CHANNELS),
-            phase=tuple(getattr(self, f"dist_{c}_phase") for c, _, _ in _CHANNELS))
-        state0 = np.array([getattr(self, f"{n}0") for n in _STATE], dtype=float)
+        settings = PlantSettings(**{f.name: float(getattr(self, f.name)) for f in fields(PlantSettings)})
+        disturbance = SinusoidalDisturbance(amp=settings.channel("amp"), omega=settings.channel("omega"),
+                                            phase=settings.channel("phase"))
+        state0 = np.array(settings.state0, dtype=float)
         self._plant = AUVPlantModel(params=params, state=state0, disturbance=disturbance)
         for name in ("T1_effectiveness", "T2_effectiveness"):
             self.check_range(name)

@@ -107,3 +107,40 @@ def test_a_stop_time_past_the_scenario_file_end_is_refused(tmp_path):
         load_case(path)
     (tmp_path / "more.json").write_text('{"events": [], "end": 10.0}')
     assert load_case(path).scenario.end == 10.0
+
+
+# ---------------------------------------------------------------- settings declared once
+@pytest.mark.parametrize("fmu, classes", [("AUVPlant", ("fmu_plant.settings.PlantSettings",)),
+                                          ("FTMPC", ("fmu_controller.settings.ControllerSettings",
+                                                     "fmu_controller.settings.MPCSettings")),
+                                          ("BFTC", ("fmu_controller.settings.ControllerSettings",))])
+def test_fmu_parameters_are_generated_from_the_settings_fields(fmu, classes):
+    """Every FMU setting field is a parameter with the field's unit, range and doc, so the master can
+    refuse a value (horizon = 0, Tm = 225) from the model description before a run."""
+    import importlib
+
+    from cosim.fmus.builder import ensure_built
+    from cosim.hosting.variables import describe
+    from fmu_common.settings import setting_rows
+
+    variables = describe(ensure_built([fmu])[fmu])
+    rows = []
+    for dotted in classes:
+        module, name = dotted.rsplit(".", 1)
+        rows += setting_rows(getattr(importlib.import_module(module), name))
+    assert rows
+    for row in rows:
+        var = variables[row["name"]]
+        assert var.causality == "parameter" and var.description.startswith(row["doc"])
+        assert (var.unit or None) == (row["unit"] if row["unit"] not in (None, "1") else var.unit or None)
+        for bound in ("min", "max"):
+            declared = getattr(var, bound)
+            assert (None if declared is None else float(declared)) == row[bound], (row["name"], bound)
+
+
+def test_the_master_refuses_an_out_of_range_setting_before_running(tmp_path, capsys):
+    path = tmp_path / "c.toml"
+    path.write_text(_case_text(**{"horizon = 10 ": "horizon = 0 "}))
+    assert main([str(path), "--controllers", "ftmpc", "--out", str(tmp_path / "o"), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert "horizon = 0 is outside its declared range [1, 1000]" in err and not (tmp_path / "o").exists()
