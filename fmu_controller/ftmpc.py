@@ -9,7 +9,8 @@ Per sample (T = sample_time):
    stuck rudder's force tau_c (eq. 9) sits in c and only Theta_f = [T1, T2] is optimised
    (eqs. 10-12, 28); otherwise the healthy set [T1, T2, delta_R] is (conventional MPC, and FTMPC
    before a fault).
-3. Solve the nominal tube MPC as a dense condensed QP (CasADi ``conic``, qpOASES by default):
+3. Solve the nominal tube MPC as a dense condensed QP (CasADi ``conic``, DAQP by default;
+   qpOASES and OSQP are accepted, ``MPCSettings.solver``):
 
        min  sum_i 1/2 zb_i' Q zb_i + 1/2 taub_i' R taub_i + 1/2 Thb_i' R_Theta Thb_i
             + 1/2 zb_N' P zb_N + rho/2 sigma^2 + rho_1 sigma                       (eqs. 24, 27)
@@ -42,6 +43,13 @@ optimised inputs' yaw moment has been
 at its limit for longer than ``sat_alarm_time`` while the heading error is outside ``sat_band``
 and has not decreased (by more than a tenth of the band). With the rudder-only modes the law,
 its outputs and its status are those of the rudder-only FTMPC exactly.
+
+Cost per sample (docs/ftmpc.md, Speed): the condensed matrices (H, the terminal rows, and the
+maps from the affine term c to the QP's linear term and bounds) are rebuilt only on
+re-linearisation; everything a sample needs (delay prediction, c, the QP data, the QP, the
+ancillary law) is three CasADi functions per mode evaluated through ``Function.buffer`` on numpy
+arrays allocated once (``_Kernel``), so no numpy <-> DM conversion and no Python loop over the
+horizon happens per sample.
 """
 from __future__ import annotations
 
@@ -55,7 +63,8 @@ from collections import deque
 
 from auv_model import model
 from auv_model.parameters import AUVParameters, TABLE1
-from fmu_controller.lateral import FAULT_INPUTS, HEALTHY_INPUTS, LateralModel, steady_surge_speed
+from fmu_controller.lateral import (FAULT_INPUTS, HEALTHY_INPUTS, BufferedFunction, LateralModel,
+                                    steady_surge_speed)
 from fmu_controller.signals import (STATUS_FALLBACK, STATUS_NOT_CONTROLLABLE, STATUS_SOLVED, Command, FaultInfo,
                                     Measurement)
 from fmu_controller.tube import Tube, make_tube
@@ -129,11 +138,9 @@ class _Mode:
     lb: np.ndarray      # actuator limits of the selected inputs
     ub: np.ndarray
     R_Theta: np.ndarray
-    solver: ca.Function
     blocking: np.ndarray                    # maps the free moves to the N-step input sequence
-    move_lengths: np.ndarray                # diag(steps each move is held)
-    state_weights: np.ndarray               # blockdiag(Q, ..., Q, P) over zb_0..zb_N
-    condensed: "_Condensed | None" = None   # QP matrices at the last linearisation
+    kernel: "_Kernel | None" = None         # the per-sample computation (None without a tube)
+    lin_key: tuple[float, float, float] | None = None   # (u, v, r) of the last linearisation
     plan: np.ndarray | None = None          # previous optimal decision vector
     z_nominal_next: np.ndarray | None = None
     eff: np.ndarray | None = None           # effectiveness of each selected input (1 for the rudder)
@@ -144,17 +151,63 @@ class _Mode:
             self.eff = np.ones(len(self.inputs))
 
 
-@dataclass(frozen=True)
-class _Condensed:
-    key: np.ndarray     # (u, v, r) of the linearisation
-    A: np.ndarray
-    B: np.ndarray
-    powers: np.ndarray  # A^0 .. A^N
-    Phi: np.ndarray
-    Gam: np.ndarray
-    WS: np.ndarray      # state weights times S
-    H: np.ndarray
-    A_g: np.ndarray
+class _Kernel:
+    """The per-sample computation of one mode: CasADi functions built once, evaluated through
+    ``BufferedFunction`` on arrays allocated here and chained without copies.
+
+    ``prep``  (x = [z, Theta_eff, u, Theta_on_way_sel], A, B, G, L_N, J_c) -> the QP's g, lba, uba,
+              lbx, ubx and aux = [z_pred, c, J's constant]: the delay prediction
+              z_pred = F(z, Theta_eff), c = F(z_pred, Theta_eff) - A z_pred - B Theta_sel (exact
+              at z_pred), g = G c (+ the slack's linear weight), zb_N's offset L_N c, 1/2 c' J_c c.
+    ``qp``    the conic solver on (H, g, A_g, lba, uba, lbx, ubx, x0) -> w, cost.
+    ``post``  (w, cost, aux, A, B) -> [Theta_sel = Thb_0 + K (z_pred - zb_0) (eq. 18, unclipped),
+              zb_1 = A zb_0 + B Thb_0 + c, J].
+    ``jac``   the RK4 model and its Jacobians at a linearisation point (re-linearisation only).
+    A, B, G, L_N, J_c, H and A_g are written by ``TubeMPC._linearise``.
+    """
+
+    def __init__(self, lateral: LateralModel, tube: Tube, m: int, nU: int, solver: ca.Function,
+                 rho_terminal: float, delay_compensation: bool):
+        n_w = nU + 3 + 1
+        self.m, self.nU, self.n_w = m, nU, n_w
+        x = ca.SX.sym("x", 8 + m)
+        z, Theta_eff, u, Theta_sel = x[0:3], x[3:7], x[7], x[8:]
+        A, B = ca.SX.sym("A", 3, 3), ca.SX.sym("B", 3, m)
+        G, L_N, J_c = ca.SX.sym("G", n_w, 3), ca.SX.sym("L_N", 3, 3), ca.SX.sym("J_c", 3, 3)
+        z_pred = lateral.F(z, Theta_eff, u) if delay_compensation else z
+        c = lateral.F(z_pred, Theta_eff, u) - ca.mtimes(A, z_pred) - ca.mtimes(B, Theta_sel)
+        g = ca.mtimes(G, c)
+        g[n_w - 1] += rho_terminal * 1e-3
+        s_N, b, inf = ca.mtimes(L_N, c), ca.DM(tube.terminal_box), ca.DM.inf(3)
+        n_moves = nU // m
+        lbx = ca.vertcat(ca.DM(np.tile(tube.lb, n_moves)), z_pred - ca.DM(tube.s_bar), 0.0)
+        ubx = ca.vertcat(ca.DM(np.tile(tube.ub, n_moves)), z_pred + ca.DM(tube.s_bar), ca.inf)
+        aux = ca.vertcat(z_pred, c, 0.5 * ca.bilin(J_c, c, c))
+        outs = [g, ca.vertcat(-inf, -b - s_N), ca.vertcat(b - s_N, inf), lbx, ubx, aux]
+        prep = ca.Function("prep", [x, A, B, G, L_N, J_c], [ca.densify(o) for o in outs],
+                           ["x", "A", "B", "G", "L_N", "J_c"], ["g", "lba", "uba", "lbx", "ubx", "aux"])
+        w, cost, aux_in = ca.SX.sym("w", n_w), ca.SX.sym("cost"), ca.SX.sym("aux", 7)
+        Thb0, zb0, sigma = w[:m], w[nU:nU + 3], w[n_w - 1]
+        out = ca.vertcat(Thb0 + ca.mtimes(ca.DM(tube.K), aux_in[0:3] - zb0),
+                         ca.mtimes(A, zb0) + ca.mtimes(B, Thb0) + aux_in[3:6],
+                         cost + aux_in[6] - rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma))
+        post = ca.Function("post", [w, cost, aux_in, A, B], [ca.densify(out)],
+                           ["w", "cost", "aux", "A", "B"], ["out"])
+        self.prep = BufferedFunction(prep)
+        self.x, self.aux = self.prep.arg("x"), self.prep.out("aux")
+        self.A, self.B = self.prep.arg("A"), self.prep.arg("B")
+        self.G, self.L_N, self.J_c = self.prep.arg("G"), self.prep.arg("L_N"), self.prep.arg("J_c")
+        self.g, self.lbx = self.prep.out("g"), self.prep.out("lbx")
+        self.H, self.A_g, self.x0 = np.zeros(n_w * n_w), np.zeros(6 * n_w), np.zeros(n_w)
+        self.w, self.cost = np.zeros(n_w), np.zeros(1)
+        qp_args = {k: self.prep.out(k) for k in ("g", "lba", "uba", "lbx", "ubx")}
+        qp_args.update(h=self.H, a=self.A_g, x0=self.x0)
+        self.qp = BufferedFunction(solver, qp_args, {"x": self.w, "cost": self.cost})
+        self.post = BufferedFunction(post, {"w": self.w, "cost": self.cost, "aux": self.aux,
+                                            "A": self.A, "B": self.B})
+        self.out = self.post.out("out")
+        self.jac = BufferedFunction(lateral.F_jac)
+        self.H_finite = False
 
 
 class TubeMPC:
@@ -166,13 +219,9 @@ class TubeMPC:
         self.u_op = steady_surge_speed(settings.T_m, params)
         self.Q = np.diag([settings.q_psi, settings.q_v, settings.q_r])
         self.R_tau = np.diag([settings.r_Y, settings.r_N])
-        full_lb = np.array(params.Theta_min)
-        full_ub = np.array(params.Theta_max)
-        self._full_lb, self._full_ub = full_lb, full_ub
-        self.modes = {
-            "healthy": self._make_mode(HEALTHY_INPUTS, 0.0, full_lb, full_ub),
-            "fault": self._make_mode(FAULT_INPUTS, 0.0, full_lb, full_ub),
-        }
+        self._full_lb, self._full_ub = np.array(params.Theta_min), np.array(params.Theta_max)
+        self.modes = {"healthy": self._make_mode(HEALTHY_INPUTS), "fault": self._make_mode(FAULT_INPUTS)}
+        self._selections: dict = {}   # (rudder_stuck, e1, e2) -> (inputs, mode, its name, effectiveness4)
         self.last_Theta = np.array([0.0, 0.0, settings.T_m, 0.0])
         self.fallbacks = 0
         self.sat_errors: deque = deque(maxlen=self._alarm_steps() + 1)   # |e_psi| while saturated
@@ -218,18 +267,33 @@ class TubeMPC:
         """The mode of this input set and effectiveness, built on first use and cached."""
         name = self.mode_name(inputs, eff)
         if name not in self.modes:
-            self.modes[name] = self._make_mode(tuple(inputs), 0.0, self._full_lb, self._full_ub, eff)
+            self.modes[name] = self._make_mode(tuple(inputs), eff)
         return self.modes[name]
 
-    def _make_mode(self, inputs, delta0, full_lb, full_ub, eff=None) -> _Mode:
+    def _selection(self, fault: FaultInfo) -> tuple:
+        """(inputs, mode, mode name, effectiveness4) for this fault knowledge, cached per value."""
+        key = (bool(fault.rudder_stuck), *fault.effectiveness)
+        entry = self._selections.get(key)
+        if entry is None:
+            if len(self._selections) > 64:   # effectiveness varying continuously: keep the cache small
+                self._selections.clear()
+            inputs, eff = self.select(fault)
+            entry = (inputs, self.mode(inputs, eff), self.mode_name(inputs, eff), self.effectiveness4(fault))
+            self._selections[key] = entry
+        return entry
+
+    def _make_mode(self, inputs, eff=None) -> _Mode:
+        """Tube, bounds, weights and the per-sample kernel of one input set, linearised at the
+        operating point (surge at the steady speed for Tm, v = r = 0, the rudder at 0)."""
         s = self.s
+        full_lb, full_ub = self._full_lb, self._full_ub
         eff = np.ones(len(inputs)) if eff is None else np.asarray(eff, dtype=float)
         lb, ub = full_lb[list(inputs)], full_ub[list(inputs)]
         blocking = self._blocking(max(1, len(inputs)))
         if not inputs:
-            return _Mode(tuple(inputs), None, lb, ub, np.zeros((0, 0)), None, blocking, np.zeros((0, 0)),
-                         np.zeros((0, 0)), eff=eff, reason="no optimised input left (thrusters dead, rudder stuck)")
-        Theta0 = np.array([0.0, 0.0, s.T_m, delta0])
+            return _Mode(tuple(inputs), None, lb, ub, np.zeros((0, 0)), blocking, eff=eff,
+                         reason="no optimised input left (thrusters dead, rudder stuck)")
+        Theta0 = np.array([0.0, 0.0, s.T_m, 0.0])
         lin = self.lateral.discretise(np.zeros(3), Theta0, self.u_op, inputs)
         Bt = self._force_map(self.u_op, inputs, eff)
         ranges = np.maximum(np.abs(full_lb), np.abs(full_ub))[list(inputs)]
@@ -240,8 +304,8 @@ class TubeMPC:
         try:
             tube = make_tube(lin.A, lin.B * eff, self.Q, R, w_bar, lb, ub)
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
-            return _Mode(tuple(inputs), None, lb, ub, R_Theta, None, blocking, np.zeros((0, 0)),
-                         np.zeros((0, 0)), eff=eff, reason=f"no tube for inputs {inputs}: {exc}")
+            return _Mode(tuple(inputs), None, lb, ub, R_Theta, blocking, eff=eff,
+                         reason=f"no tube for inputs {inputs}: {exc}")
         blocking = self._blocking(len(inputs))
         n_w = blocking.shape[1] + 3 + 1
         qp = {"h": ca.Sparsity.dense(n_w, n_w), "a": ca.Sparsity.dense(6, n_w)}
@@ -253,11 +317,9 @@ class TubeMPC:
         elif s.solver == "osqp":
             opts.update({"osqp": {"verbose": False, "max_iter": s.max_iter}})
         solver = ca.conic(f"mpc_{len(inputs)}", s.solver, qp, opts)
-        state_weights = np.kron(np.eye(s.horizon + 1), self.Q)
-        state_weights[-3:, -3:] = tube.P
-        steps_per_move = blocking[::len(inputs), ::len(inputs)].sum(axis=0)
-        return _Mode(tuple(inputs), tube, lb, ub, R_Theta, solver, blocking, np.diag(steps_per_move),
-                     state_weights, eff=eff)
+        kernel = _Kernel(self.lateral, tube, len(inputs), blocking.shape[1], solver, s.rho_terminal,
+                         s.delay_compensation)
+        return _Mode(tuple(inputs), tube, lb, ub, R_Theta, blocking, kernel, eff=eff)
 
     def _blocking(self, m: int) -> np.ndarray:
         """(N m, n_moves m) 0/1 matrix holding each free move for ceil(N / moves) steps."""
@@ -272,55 +334,55 @@ class TubeMPC:
     # ------------------------------------------------------------------ per sample
     def step(self, meas: Measurement, psi_ref: float, fault: FaultInfo) -> Command:
         s = self.s
-        inputs, eff = self.select(fault)
-        mode = self.mode(inputs, eff)
-        self.last_mode = self.mode_name(inputs, eff)
+        inputs, mode, self.last_mode, e4 = self._selection(fault)
         u = float(meas.u)
-        z = np.array([float(model.ssa(meas.psi - psi_ref)), meas.v, meas.r])
+        e_psi = float(model.ssa(meas.psi - psi_ref))
         Theta_on_way = self.last_Theta.copy()
         if fault.rudder_stuck:
             Theta_on_way[3] = fault.alpha
         if mode.tube is None:
             return self._not_controllable(fault)
-        sel = list(inputs)
-        Theta_eff = Theta_on_way * self.effectiveness4(fault)   # what the plant applies (exact when e = 1)
-        if s.delay_compensation:
-            z_pred = np.array(self.lateral.F(z, Theta_eff, u)).ravel()   # command on its way
-        else:
-            z_pred = z
-        cond = self._condensed(mode, z_pred, Theta_on_way, u)
-        F_next = np.array(self.lateral.F(z_pred, Theta_eff, u)).ravel()
-        c = F_next - cond.A @ z_pred - cond.B @ Theta_on_way[sel]        # exact at z_pred
-        g, lba, uba, lbx, ubx, Lam, J_const = self._qp_vectors(cond, c, z_pred, mode)
-        status, cost = STATUS_SOLVED, 0.0
-        sol = None
-        if np.all(np.isfinite(g)) and np.all(np.isfinite(lbx)) and np.all(np.isfinite(cond.H)):
-            sol = mode.solver(h=cond.H, g=g, a=cond.A_g, lba=lba, uba=uba, lbx=lbx, ubx=ubx,
-                              x0=self._warm_start(mode, len(g)))
-        ok = sol is not None and mode.solver.stats()["success"] and np.all(np.isfinite(np.array(sol["x"])))
-        m = len(inputs)
+        k, m = mode.kernel, len(inputs)
+        x = k.x            # [z, Theta_eff (what the plant applies, exact when e = 1), u, Theta_on_way_sel]
+        x[0], x[1], x[2] = e_psi, meas.v, meas.r
+        np.multiply(Theta_on_way, e4, out=x[3:7])
+        x[7] = u
+        x[8:] = Theta_on_way[list(inputs)]
+        k.prep()
+        # A and B re-used while (u, v, r) of z_pred stay within relin_tol of the last linearisation
+        key, tol = mode.lin_key, s.relin_tol
+        v_pred, r_pred = float(k.aux[1]), float(k.aux[2])
+        if key is None or not (abs(u - key[0]) <= tol[0] and abs(v_pred - key[1]) <= tol[1]
+                               and abs(r_pred - key[2]) <= tol[2]):
+            self._linearise(mode, (u, v_pred, r_pred))
+            k.prep()
+        status, cost, ok = STATUS_SOLVED, 0.0, False
+        if k.H_finite and np.isfinite(k.g).all() and np.isfinite(k.lbx).all():
+            if mode.plan is None or len(mode.plan) != k.n_w:
+                k.x0.fill(0.0)
+            else:
+                k.x0[:] = mode.plan
+            k.qp()
+            ok = bool(k.qp.stats()["success"]) and np.isfinite(k.w).all()
         if ok:
-            w = np.array(sol["x"]).ravel()
-            mode.plan = w
-            nU = mode.blocking.shape[1]
-            Thb0, zb0 = w[:m], w[nU:nU + 3]
-            mode.z_nominal_next = cond.Phi[0:3] @ zb0 + cond.Gam[0:3] @ w[:nU] + Lam[0:3]
-            Theta_sel = Thb0 + mode.tube.K @ (z_pred - zb0)
-            sigma = w[-1]
+            k.post()
+            mode.plan = k.w.copy()
+            mode.z_nominal_next = k.out[m:m + 3].copy()
+            Theta_sel = k.out[:m]
             # J of eq. (27) (eq. 24 when healthy): the QP objective plus its constant, minus the slack penalty
-            cost = float(sol["cost"]) + J_const - self.s.rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma)
+            cost = float(k.out[m + 3])
         else:
             status = STATUS_FALLBACK
             self.fallbacks += 1
-            Theta_sel = self._fallback(mode, z_pred)
+            Theta_sel = self._fallback(mode, k.aux[0:3].copy())
         Theta_sel = np.clip(Theta_sel, mode.lb, mode.ub)
         Theta = np.array([0.0, 0.0, s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
         Theta[list(inputs)] = Theta_sel
-        if not np.all(np.isfinite(Theta)):  # last line of defence: never publish NaN
+        if not np.isfinite(Theta).all():  # last line of defence: never publish NaN
             Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
         elif self.last_mode not in ("healthy", "fault") and (
-                self._saturation_alarm(mode, Theta[list(inputs)], u, abs(z[0]))
-                or self._no_trim(mode, Theta * self.effectiveness4(fault), u, float(z[1]))):
+                self._saturation_alarm(mode, Theta[list(inputs)], u, abs(e_psi))
+                or self._no_trim(mode, Theta * e4, u, float(meas.v))):
             status = STATUS_NOT_CONTROLLABLE
         self.last_Theta = Theta
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), cost, status)
@@ -379,82 +441,68 @@ class TubeMPC:
             return False
         return abs_e > self.s.sat_band and abs_e > self.sat_errors[0] - 0.1 * self.s.sat_band
 
-    def _condensed(self, mode: _Mode, z: np.ndarray, Theta: np.ndarray, u: float) -> "_Condensed":
-        """The condensed QP matrices, re-linearised only when (u, v, r) moved by more than the
-        tolerances since the last linearisation (``relin_tol``); between re-linearisations the
-        affine term c is still computed exactly at every sample, so the first predicted step is
-        exact and only the Jacobians A, B are reused."""
-        key = np.array([u, z[1], z[2]])
-        cached = mode.condensed
-        if cached is not None and np.all(np.abs(key - cached.key) <= np.asarray(self.s.relin_tol)):
-            return cached
-        mode.condensed = self._linearise(mode, key)
-        return mode.condensed
+    def _linearise(self, mode: _Mode, key: tuple[float, float, float]) -> None:
+        """Re-linearise at (u, v, r) = key (A and B depend on nothing else) and rebuild the condensed
+        matrices. Between re-linearisations the affine term c is still computed exactly at every
+        sample, so the first predicted step is exact and only the Jacobians A, B are reused."""
+        u, v, r = (float(k_) for k_ in key)
+        jac = mode.kernel.jac
+        jac.args[0][:] = (0.0, v, r)
+        jac.args[1][:] = (0.0, 0.0, self.s.T_m, 0.0)
+        jac.args[2][0] = u
+        jac()
+        A = jac.res[1].reshape(3, 3, order="F")
+        B = jac.res[2].reshape(3, 4, order="F")[:, list(mode.inputs)] * mode.eff
+        self._condense(mode, A, B, u)
+        mode.lin_key = (u, v, r)
 
-    def _linearise(self, mode: _Mode, key: np.ndarray) -> "_Condensed":
-        """Condensed matrices at (u, v, r) = key (A and B depend on nothing else)."""
-        u, v, r = (float(k) for k in key)
-        lin = self.lateral.discretise(np.array([0.0, v, r]), np.array([0.0, 0.0, self.s.T_m, 0.0]), u, mode.inputs)
-        return self._condense(lin.A, lin.B * mode.eff, u, mode, np.asarray(key, dtype=float))
-
-    def _condense(self, A, B, u, mode: _Mode, key) -> "_Condensed":
-        """Prediction matrices for w = [moves (n_moves x m), zb_0, sigma] and the QP's H and A.
+    def _condense(self, mode: _Mode, A: np.ndarray, B: np.ndarray, u: float) -> None:
+        """The QP's matrices for w = [moves (n_moves x m), zb_0, sigma], written into the mode's kernel.
 
         Move blocking: the N-step input sequence is Tb @ moves, each move held for
-        ceil(N / n_moves) steps (at most ``moves`` free moves), which keeps the QP small.
+        ceil(N / n_moves) steps (at most ``moves`` free moves), which keeps the QP small. With
+        X = [Gam, Phi] (zb_1..zb_N from the moves and zb_0) and L (zb_1..zb_N from c):
+        H = X' W X + Q at zb_0 + Tb' blockdiag(R_stage) Tb + rho at sigma; g = G c with G = (W X)' L;
+        the constant of the objective is 1/2 c' J_c c with J_c = L' W L; zb_N = X_N w + L_N c.
+        W = blockdiag(Q, ..., Q, P) over zb_1..zb_N.
         """
         s, N, m = self.s, self.s.horizon, len(mode.inputs)
-        Tb = mode.blocking                       # (N * m, n_moves * m)
-        nU = Tb.shape[1]
-        n_w = nU + 4
+        k = mode.kernel
+        nU, n_w = k.nU, k.n_w
         powers = np.empty((N + 1, 3, 3))
         powers[0] = np.eye(3)
-        for k in range(N):
-            powers[k + 1] = A @ powers[k]
+        for i in range(N):
+            powers[i + 1] = A @ powers[i]
         AkB = powers[:N] @ B                      # A^k B, shape (N, 3, m)
         lag = np.subtract.outer(np.arange(N), np.arange(N))
         blocks = np.where((lag >= 0)[:, :, None, None], AkB[np.clip(lag, 0, None)], 0.0)
-        Gam = blocks.transpose(0, 2, 1, 3).reshape(3 * N, N * m) @ Tb   # zb_{i+1} from the moves
-        Phi = powers[1:].reshape(3 * N, 3)                                # zb_{i+1} from zb_0
-        # all predicted states zb_0..zb_N as S w + s0
-        S = np.zeros((3 * (N + 1), n_w))
-        S[0:3, nU:nU + 3] = np.eye(3)
-        S[3:, :nU], S[3:, nU:nU + 3] = Gam, Phi
-        WS = mode.state_weights @ S
-        H = S.T @ WS
+        X = np.empty((3 * N, nU + 3))
+        X[:, :nU] = blocks.transpose(0, 2, 1, 3).reshape(3 * N, N * m) @ mode.blocking   # Gam
+        X[:, nU:] = powers[1:].reshape(3 * N, 3)                                          # Phi
+        W = np.empty((N, 3, 3))
+        W[:-1], W[-1] = self.Q, mode.tube.P
+        WX = (W @ X.reshape(N, 3, nU + 3)).reshape(3 * N, nU + 3)
+        L = np.cumsum(powers[:N], axis=0).reshape(3 * N, 3)
+        WL = (W @ L.reshape(N, 3, 3)).reshape(3 * N, 3)
+        H = np.zeros((n_w, n_w))
+        H[:-1, :-1] = X.T @ WX
+        H[nU:nU + 3, nU:nU + 3] += self.Q
         Bt = self._force_map(u, mode.inputs, mode.eff)
         R_stage = Bt.T @ self.R_tau @ Bt + mode.R_Theta
-        H[:nU, :nU] += np.kron(mode.move_lengths, R_stage)   # = Tb' blockdiag(R_stage) Tb
+        steps_per_move = mode.blocking[::m, ::m].sum(axis=0)
+        H[:nU, :nU] += np.kron(np.diag(steps_per_move), R_stage)   # = Tb' blockdiag(R_stage) Tb
         H[-1, -1] += s.rho_terminal
         H = 0.5 * (H + H.T)
+        G = np.zeros((n_w, 3))
+        G[:-1] = WX.T @ L
         # terminal set rows: zb_N - sigma <= b and zb_N + sigma >= -b
-        SN = S[-3:]
-        A_g = np.vstack([SN, SN])
-        A_g[:3, -1] -= 1.0
-        A_g[3:, -1] += 1.0
-        return _Condensed(key, A, B, powers, Phi, Gam, WS, H, A_g)
-
-    def _qp_vectors(self, cond: "_Condensed", c: np.ndarray, z_pred: np.ndarray, mode: _Mode):
-        """The per-sample parts of the QP: g, the constraint and variable bounds, and J's constant."""
-        N, m = self.s.horizon, len(mode.inputs)
-        nU = mode.blocking.shape[1]
-        Lam = np.cumsum(cond.powers[:N] @ c, axis=0).reshape(3 * N)   # zb_{i+1} from c
-        s0 = np.concatenate([np.zeros(3), Lam])
-        g = cond.WS.T @ s0
-        g[-1] += self.s.rho_terminal * 1e-3
-        sN, b, inf = s0[-3:], mode.tube.terminal_box, np.inf
-        n_moves = nU // m
-        lba = np.concatenate([np.full(3, -inf), -b - sN])
-        uba = np.concatenate([b - sN, np.full(3, inf)])
-        lbx = np.concatenate([np.tile(mode.tube.lb, n_moves), z_pred - mode.tube.s_bar, [0.0]])
-        ubx = np.concatenate([np.tile(mode.tube.ub, n_moves), z_pred + mode.tube.s_bar, [inf]])
-        J_const = 0.5 * s0 @ (mode.state_weights @ s0)
-        return g, lba, uba, lbx, ubx, Lam, J_const
-
-    def _warm_start(self, mode: _Mode, n_w: int) -> np.ndarray:
-        if mode.plan is None or len(mode.plan) != n_w:
-            return np.zeros(n_w)
-        return mode.plan.copy()
+        A_g = np.zeros((6, n_w))
+        A_g[:3, :-1] = A_g[3:, :-1] = X[-3:]
+        A_g[:3, -1], A_g[3:, -1] = -1.0, 1.0
+        k.A[:], k.B[:] = A.ravel(order="F"), B.ravel(order="F")
+        k.G[:], k.L_N[:], k.J_c[:] = G.ravel(order="F"), L[-3:].ravel(order="F"), (L.T @ WL).ravel(order="F")
+        k.H[:], k.A_g[:] = H.ravel(order="F"), A_g.ravel(order="F")
+        k.H_finite = bool(np.isfinite(H).all())
 
     def _fallback(self, mode: _Mode, z_pred: np.ndarray) -> np.ndarray:
         """Shifted previous plan plus the ancillary law; the ancillary LQR law with no plan."""
@@ -474,8 +522,7 @@ class TubeMPC:
                 "mode_specs": {k: {"inputs": list(v.inputs), "eff": [float(e) for e in v.eff]}
                                for k, v in self.modes.items()},
                 "sat_errors": list(self.sat_errors), "last_mode": self.last_mode,
-                "linearised_at": {k: (None if v.condensed is None else v.condensed.key.tolist())
-                                  for k, v in self.modes.items()},
+                "linearised_at": {k: (None if v.lin_key is None else list(v.lin_key)) for k, v in self.modes.items()},
                 "plans": {k: (None if v.plan is None else v.plan.tolist()) for k, v in self.modes.items()},
                 "znext": {k: (None if v.z_nominal_next is None else v.z_nominal_next.tolist())
                           for k, v in self.modes.items()}}
@@ -494,4 +541,6 @@ class TubeMPC:
             v.plan = None if d["plans"][k] is None else np.array(d["plans"][k])
             v.z_nominal_next = None if d["znext"][k] is None else np.array(d["znext"][k])
             key = d["linearised_at"][k]
-            v.condensed = None if key is None else self._linearise(v, np.array(key))
+            v.lin_key = None
+            if key is not None:
+                self._linearise(v, tuple(float(k) for k in key))
