@@ -208,6 +208,7 @@ class _Kernel:
         self.out = self.post.out("out")
         self.jac = BufferedFunction(lateral.F_jac)
         self.H_finite = False
+        self.gam_index: tuple[np.ndarray, np.ndarray] = (np.zeros(0, int), np.zeros(0, int))   # see _condense
 
 
 class TubeMPC:
@@ -319,6 +320,12 @@ class TubeMPC:
         solver = ca.conic(f"mpc_{len(inputs)}", s.solver, qp, opts)
         kernel = _Kernel(self.lateral, tube, len(inputs), blocking.shape[1], solver, s.rho_terminal,
                          s.delay_compensation)
+        held = blocking[::len(inputs), ::len(inputs)]          # (N, n_moves): step k uses move j
+        start = held.argmax(axis=0)                             # s_j
+        end = start + held.sum(axis=0).astype(int)              # e_j
+        i = np.arange(s.horizon)[:, None]
+        active = i >= start
+        kernel.gam_index = (np.where(active, i - start + 1, 0), np.where(active, i - np.minimum(i, end - 1), 0))
         return _Mode(tuple(inputs), tube, lb, ub, R_Theta, blocking, kernel, eff=eff)
 
     def _blocking(self, m: int) -> np.ndarray:
@@ -469,16 +476,21 @@ class TubeMPC:
         s, N, m = self.s, self.s.horizon, len(mode.inputs)
         k = mode.kernel
         nU, n_w = k.nU, k.n_w
-        powers = np.empty((N + 1, 3, 3))
-        powers[0] = np.eye(3)
-        for i in range(N):
-            powers[i + 1] = A @ powers[i]
-        AkB = powers[:N] @ B                      # A^k B, shape (N, 3, m)
-        lag = np.subtract.outer(np.arange(N), np.arange(N))
-        blocks = np.where((lag >= 0)[:, :, None, None], AkB[np.clip(lag, 0, None)], 0.0)
+        powers = np.empty((N + 1, 3, 3))      # A^0 .. A^N by doubling: A^(j+n) = A^n A^j
+        powers[0], n = np.eye(3), 1
+        powers[1] = A
+        while n < N:
+            top = min(2 * n, N)
+            powers[n + 1:top + 1] = powers[n] @ powers[1:top - n + 1]
+            n = top
+        # Gam: zb_{i+1} from move j (held over steps s_j <= k < e_j) is the sum of A^(i-k) B over
+        # s_j <= k <= min(i, e_j - 1), a difference of the partial sums CB[l] = sum_{q<l} A^q B
+        CB = np.zeros((N + 1, 3, m))
+        np.cumsum(powers[:N] @ B, axis=0, out=CB[1:])
+        hi, lo = k.gam_index
         X = np.empty((3 * N, nU + 3))
-        X[:, :nU] = blocks.transpose(0, 2, 1, 3).reshape(3 * N, N * m) @ mode.blocking   # Gam
-        X[:, nU:] = powers[1:].reshape(3 * N, 3)                                          # Phi
+        X[:, :nU] = (CB[hi] - CB[lo]).transpose(0, 2, 1, 3).reshape(3 * N, nU)       # Gam
+        X[:, nU:] = powers[1:].reshape(3 * N, 3)                                      # Phi
         W = np.empty((N, 3, 3))
         W[:-1], W[-1] = self.Q, mode.tube.P
         WX = (W @ X.reshape(N, 3, nU + 3)).reshape(3 * N, nU + 3)

@@ -143,3 +143,61 @@ def test_bad_settings_are_refused():
         MPCSettings(q_psi=-1.0)
     with pytest.raises(ValueError, match="fault_info"):
         Supervisor(law=None, fault_info="psychic")
+
+
+@pytest.mark.parametrize("horizon, moves", [(10, 10), (30, 10), (25, 10), (7, 3), (1, 10)])
+@pytest.mark.parametrize("fault", [FaultInfo(), FaultInfo(True, math.radians(15))])
+def test_condensed_qp_is_the_rolled_out_tube_mpc_cost(horizon, moves, fault):
+    """The QP's H, g, constant, terminal rows and the ancillary law (built once per linearisation and
+    evaluated per sample) equal eqs. (17), (24)-(27) rolled out step by step for any decision vector."""
+    law = TubeMPC(MPCSettings(horizon=horizon, moves=moves, T_m=50.0))
+    cmd = law.step(Measurement(0.0, 0, 0, 0.2, 2.6, 0.05, -0.02, 0.0), 0.0, fault)
+    mode = law.modes["fault" if fault.rudder_stuck else "healthy"]
+    k, m, N = mode.kernel, len(mode.inputs), horizon
+    nU, n_w = mode.blocking.shape[1], mode.blocking.shape[1] + 4
+    A, B = k.A.reshape(3, 3, order="F"), k.B.reshape(3, m, order="F")
+    H, A_g = k.H.reshape(n_w, n_w, order="F"), k.A_g.reshape(6, n_w, order="F")
+    z_pred, c, J_const = k.aux[0:3], k.aux[3:6], k.aux[6]
+    Theta_way = np.array([0.0, 0.0, 50.0, fault.alpha])   # the first sample: T3 = Tm and the rudder on its way
+    np.testing.assert_allclose(z_pred, np.array(law.lateral.F([0.2, 0.05, -0.02], Theta_way, 2.6)).ravel(), atol=1e-15)
+    Bt = law._force_map(2.6, mode.inputs)
+    R_stage = Bt.T @ law.R_tau @ Bt + mode.R_Theta
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        w = rng.normal(size=n_w) * np.concatenate([np.full(nU, 10.0), [0.1, 0.1, 0.1], [0.01]])
+        Thb, zb, sigma = (mode.blocking @ w[:nU]).reshape(N, m), w[nU:nU + 3], w[-1]
+        J = 0.0
+        for i in range(N):
+            J += 0.5 * zb @ law.Q @ zb + 0.5 * Thb[i] @ R_stage @ Thb[i]
+            zb = A @ zb + B @ Thb[i] + c
+        J += 0.5 * zb @ mode.tube.P @ zb + law.s.rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma)
+        assert 0.5 * w @ H @ w + k.g @ w + J_const == pytest.approx(J, rel=1e-9)
+        s_N = mode.tube.terminal_box - k.prep.out("uba")[:3]
+        np.testing.assert_allclose(A_g @ w + np.tile(s_N, 2), np.concatenate([zb - sigma, zb + sigma]), atol=1e-9)
+    # the applied command is the ancillary law of eq. (18) around the optimal nominal plan
+    w = mode.plan
+    Theta_sel = np.clip(w[:m] + mode.tube.K @ (z_pred - w[nU:nU + 3]), mode.lb, mode.ub)
+    np.testing.assert_allclose(np.array([cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd])[list(mode.inputs)], Theta_sel,
+                               atol=1e-12)
+    np.testing.assert_allclose(mode.z_nominal_next, A @ w[nU:nU + 3] + B @ w[:m] + c, atol=1e-12)
+
+
+def test_saved_state_continues_the_same_loop():
+    """to_dict / load (the FMU state): a law restored mid-run gives the same commands as the original."""
+    import json
+    calls, law = [], TubeMPC(MPCSettings(horizon=20, T_m=50.0))
+    sup = Supervisor(law, "oracle", True)
+    original = law.step
+    law.step = lambda *a: (calls.append(a), original(*a))[1]
+    run(sup, AUVPlantModel(disturbance=EQ38), 2.0, 50.0, lambda s: 0.2, CASE1_FAULT)
+    law.step = original
+    ref = TubeMPC(MPCSettings(horizon=20, T_m=50.0))
+    for a in calls[:120]:
+        ref.step(*a)
+    saved = json.loads(json.dumps(ref.to_dict()))
+    restored = TubeMPC(MPCSettings(horizon=20, T_m=50.0))
+    restored.load(saved)
+    for a in calls[120:]:
+        c1, c2 = ref.step(*a), restored.step(*a)
+        assert (c1.T1, c1.T2, c1.delta_R_cmd, c1.status) == pytest.approx((c2.T1, c2.T2, c2.delta_R_cmd, c2.status),
+                                                                          abs=1e-9)
