@@ -155,23 +155,27 @@ class _Kernel:
     """The per-sample computation of one mode: CasADi functions built once, evaluated through
     ``BufferedFunction`` on arrays allocated here and chained without copies.
 
-    ``prep``  (x = [z, Theta_eff, u, Theta_on_way_sel], A, B, G, L_N, J_c) -> the QP's g, lba, uba,
-              lbx, ubx and aux = [z_pred, c, J's constant]: the delay prediction
-              z_pred = F(z, Theta_eff), c = F(z_pred, Theta_eff) - A z_pred - B Theta_sel (exact
-              at z_pred), g = G c (+ the slack's linear weight), zb_N's offset L_N c, 1/2 c' J_c c.
+    ``prep``  (x = [z, Theta_on_way, u, [e1, e2, 1, 1]], A, B, G, L_N, J_c) -> the QP's g, lba, uba,
+              lbx, ubx and aux = [z_pred, c, J's constant]: with Theta_eff = Theta_on_way e the
+              delay prediction z_pred = F(z, Theta_eff), c = F(z_pred, Theta_eff) - A z_pred
+              - B Theta_on_way,sel (exact at z_pred), g = G c (+ the slack's linear weight),
+              zb_N's offset L_N c, and 1/2 c' J_c c.
     ``qp``    the conic solver on (H, g, A_g, lba, uba, lbx, ubx, x0) -> w, cost.
-    ``post``  (w, cost, aux, A, B) -> [Theta_sel = Thb_0 + K (z_pred - zb_0) (eq. 18, unclipped),
-              zb_1 = A zb_0 + B Thb_0 + c, J].
+    ``post``  (w, cost, aux, x, A, B) -> [Theta (4), zb_1 = A zb_0 + B Thb_0 + c, J]: Theta holds
+              Thb_0 + K (z_pred - zb_0) (eq. 18) clipped to the actuator limits in the optimised
+              inputs, 0 for a dead thruster, Tm and a stuck rudder's angle.
     ``jac``   the RK4 model and its Jacobians at a linearisation point (re-linearisation only).
     A, B, G, L_N, J_c, H and A_g are written by ``TubeMPC._linearise``.
     """
 
-    def __init__(self, lateral: LateralModel, tube: Tube, m: int, nU: int, solver: ca.Function,
-                 rho_terminal: float, delay_compensation: bool):
-        n_w = nU + 3 + 1
+    def __init__(self, lateral: LateralModel, tube: Tube, inputs: tuple[int, ...], lb: np.ndarray, ub: np.ndarray,
+                 T_m: float, nU: int, solver: ca.Function, rho_terminal: float, delay_compensation: bool):
+        m, n_w = len(inputs), nU + 3 + 1
         self.m, self.nU, self.n_w = m, nU, n_w
-        x = ca.SX.sym("x", 8 + m)
-        z, Theta_eff, u, Theta_sel = x[0:3], x[3:7], x[7], x[8:]
+        x = ca.SX.sym("x", 12)
+        z, Theta_way, u, e4 = x[0:3], x[3:7], x[7], x[8:12]
+        Theta_eff = Theta_way * e4          # what the plant applies (exact when e = 1)
+        Theta_sel = ca.vertcat(*[Theta_way[i] for i in inputs])
         A, B = ca.SX.sym("A", 3, 3), ca.SX.sym("B", 3, m)
         G, L_N, J_c = ca.SX.sym("G", n_w, 3), ca.SX.sym("L_N", 3, 3), ca.SX.sym("J_c", 3, 3)
         z_pred = lateral.F(z, Theta_eff, u) if delay_compensation else z
@@ -188,11 +192,14 @@ class _Kernel:
                            ["x", "A", "B", "G", "L_N", "J_c"], ["g", "lba", "uba", "lbx", "ubx", "aux"])
         w, cost, aux_in = ca.SX.sym("w", n_w), ca.SX.sym("cost"), ca.SX.sym("aux", 7)
         Thb0, zb0, sigma = w[:m], w[nU:nU + 3], w[n_w - 1]
-        out = ca.vertcat(Thb0 + ca.mtimes(ca.DM(tube.K), aux_in[0:3] - zb0),
-                         ca.mtimes(A, zb0) + ca.mtimes(B, Thb0) + aux_in[3:6],
+        Theta_opt = Thb0 + ca.mtimes(ca.DM(tube.K), aux_in[0:3] - zb0)
+        Theta = [0.0, 0.0, T_m, Theta_way[3]]  # a dead thruster 0, T3 = Tm, a stuck rudder where it is
+        for j, i in enumerate(inputs):
+            Theta[i] = ca.fmin(ca.fmax(Theta_opt[j], lb[j]), ub[j])
+        out = ca.vertcat(*Theta, ca.mtimes(A, zb0) + ca.mtimes(B, Thb0) + aux_in[3:6],
                          cost + aux_in[6] - rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma))
-        post = ca.Function("post", [w, cost, aux_in, A, B], [ca.densify(out)],
-                           ["w", "cost", "aux", "A", "B"], ["out"])
+        post = ca.Function("post", [w, cost, aux_in, x, A, B], [ca.densify(out)],
+                           ["w", "cost", "aux", "x", "A", "B"], ["out"])
         self.prep = BufferedFunction(prep)
         self.x, self.aux = self.prep.arg("x"), self.prep.out("aux")
         self.A, self.B = self.prep.arg("A"), self.prep.arg("B")
@@ -203,7 +210,7 @@ class _Kernel:
         qp_args = {k: self.prep.out(k) for k in ("g", "lba", "uba", "lbx", "ubx")}
         qp_args.update(h=self.H, a=self.A_g, x0=self.x0)
         self.qp = BufferedFunction(solver, qp_args, {"x": self.w, "cost": self.cost})
-        self.post = BufferedFunction(post, {"w": self.w, "cost": self.cost, "aux": self.aux,
+        self.post = BufferedFunction(post, {"w": self.w, "cost": self.cost, "aux": self.aux, "x": self.x,
                                             "A": self.A, "B": self.B})
         self.out = self.post.out("out")
         self.jac = BufferedFunction(lateral.F_jac)
@@ -310,7 +317,7 @@ class TubeMPC:
         blocking = self._blocking(len(inputs))
         n_w = blocking.shape[1] + 3 + 1
         qp = {"h": ca.Sparsity.dense(n_w, n_w), "a": ca.Sparsity.dense(6, n_w)}
-        opts = {"error_on_fail": False}
+        opts = {"error_on_fail": True}   # a failed solve raises (cheaper per sample than reading stats())
         if s.solver == "qpoases":
             opts.update({"printLevel": "none", "nWSR": s.max_iter, "sparse": False})
         elif s.solver == "daqp":
@@ -318,8 +325,8 @@ class TubeMPC:
         elif s.solver == "osqp":
             opts.update({"osqp": {"verbose": False, "max_iter": s.max_iter}})
         solver = ca.conic(f"mpc_{len(inputs)}", s.solver, qp, opts)
-        kernel = _Kernel(self.lateral, tube, len(inputs), blocking.shape[1], solver, s.rho_terminal,
-                         s.delay_compensation)
+        kernel = _Kernel(self.lateral, tube, tuple(inputs), lb, ub, s.T_m, blocking.shape[1], solver,
+                         s.rho_terminal, s.delay_compensation)
         held = blocking[::len(inputs), ::len(inputs)]          # (N, n_moves): step k uses move j
         start = held.argmax(axis=0)                             # s_j
         end = start + held.sum(axis=0).astype(int)              # e_j
@@ -350,11 +357,11 @@ class TubeMPC:
         if mode.tube is None:
             return self._not_controllable(fault)
         k, m = mode.kernel, len(inputs)
-        x = k.x            # [z, Theta_eff (what the plant applies, exact when e = 1), u, Theta_on_way_sel]
+        x = k.x            # [z, Theta_on_way, u, e4]
         x[0], x[1], x[2] = e_psi, meas.v, meas.r
-        np.multiply(Theta_on_way, e4, out=x[3:7])
+        x[3:7] = Theta_on_way
         x[7] = u
-        x[8:] = Theta_on_way[list(inputs)]
+        x[8:12] = e4
         k.prep()
         # A and B re-used while (u, v, r) of z_pred stay within relin_tol of the last linearisation
         key, tol = mode.lin_key, s.relin_tol
@@ -369,22 +376,23 @@ class TubeMPC:
                 k.x0.fill(0.0)
             else:
                 k.x0[:] = mode.plan
-            k.qp()
-            ok = bool(k.qp.stats()["success"]) and np.isfinite(k.w).all()
+            try:
+                k.qp()
+                ok = bool(np.isfinite(k.w).all())
+            except RuntimeError:   # the solver reported failure (error_on_fail)
+                ok = False
         if ok:
             k.post()
             mode.plan = k.w.copy()
-            mode.z_nominal_next = k.out[m:m + 3].copy()
-            Theta_sel = k.out[:m]
+            Theta = k.out[0:4].copy()
+            mode.z_nominal_next = k.out[4:7].copy()
             # J of eq. (27) (eq. 24 when healthy): the QP objective plus its constant, minus the slack penalty
-            cost = float(k.out[m + 3])
+            cost = float(k.out[7])
         else:
             status = STATUS_FALLBACK
             self.fallbacks += 1
-            Theta_sel = self._fallback(mode, k.aux[0:3].copy())
-        Theta_sel = np.clip(Theta_sel, mode.lb, mode.ub)
-        Theta = np.array([0.0, 0.0, s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
-        Theta[list(inputs)] = Theta_sel
+            Theta = np.array([0.0, 0.0, s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
+            Theta[list(inputs)] = np.clip(self._fallback(mode, k.aux[0:3].copy()), mode.lb, mode.ub)
         if not np.isfinite(Theta).all():  # last line of defence: never publish NaN
             Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
         elif self.last_mode not in ("healthy", "fault") and (
