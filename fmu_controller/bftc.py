@@ -123,11 +123,13 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from auv_model import model
-from auv_model.integrate import integrate
+from auv_model.integrate import rk4_step
 from auv_model.parameters import AUVParameters, TABLE1
+from fmu_controller.lateral import BufferedFunction
 from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, STATUS_SOLVED, Command, FaultInfo, Measurement
 
 __all__ = ["BFTCGains", "BacksteppingFTC", "GAIN_DOCS", "allocate", "region_gradient", "box_least_squares"]
@@ -206,37 +208,46 @@ def box_least_squares(A: np.ndarray, b: np.ndarray, w: np.ndarray, R: np.ndarray
     Exact for the few variables here: the unconstrained optimum if feasible, otherwise the best
     feasible candidate over every active set (each variable free, at its lower or upper bound).
     """
-    W = np.diag(w)
+    r_diag = np.diag(R)
 
     def solve(free, x_fixed):
         x = x_fixed.copy()
         if free.any():
             Af, Ax = A[:, free], A[:, ~free]
-            rhs = Af.T @ W @ (b - Ax @ x_fixed[~free])
-            x[free] = np.linalg.solve(Af.T @ W @ Af + R[np.ix_(free, free)], rhs)
+            AfW = Af.T * w                                   # Af' W, W = diag(w)
+            x[free] = np.linalg.solve(AfW @ Af + np.diag(r_diag[free]), AfW @ (b - Ax @ x_fixed[~free]))
         return x
 
     def cost(x):
         r = A @ x - b
-        return float(r @ W @ r + x @ R @ x)
+        return float((r * w) @ r + (x * r_diag) @ x)
 
     n = A.shape[1]
     x = solve(np.ones(n, dtype=bool), np.zeros(n))
     tol = 1e-9
-    if np.all(x >= lo - tol) and np.all(x <= hi + tol):
+    if (x >= lo - tol).all() and (x <= hi + tol).all():
         return np.clip(x, lo, hi)
     best, best_cost = None, math.inf
-    for pattern in itertools.product((0, 1, 2), repeat=n):
-        pattern = np.array(pattern)
-        free = pattern == 0
-        x_fixed = np.where(pattern == 1, lo, np.where(pattern == 2, hi, 0.0))
+    for free, at_lo, at_hi in _active_sets(n):
+        x_fixed = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
         x = solve(free, x_fixed)
-        if np.any(x < lo - tol) or np.any(x > hi + tol):
+        if (x < lo - tol).any() or (x > hi + tol).any():
             continue
         c = cost(x)
         if c < best_cost:
             best, best_cost = x, c
     return np.clip(best, lo, hi)
+
+
+_ACTIVE_SETS: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+
+
+def _active_sets(n: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """(free, at lower bound, at upper bound) masks of every active set of n box-bounded variables."""
+    if n not in _ACTIVE_SETS:
+        patterns = np.array(list(itertools.product((0, 1, 2), repeat=n)), dtype=int).reshape(-1, n)
+        _ACTIVE_SETS[n] = [(p == 0, p == 1, p == 2) for p in patterns]
+    return _ACTIVE_SETS[n]
 
 
 def allocate(u: float, Y_d: float, N_d: float, fault: FaultInfo, Tm: float,
@@ -287,7 +298,22 @@ class BacksteppingFTC:
         self.Tm, self.T, self.g, self.p = float(Tm), float(sample_time), gains, params
         self.m33 = float(model.M(params)[2, 2])
         self.d_bar_N = float(d_bar_N)
+        self._predictor, self._yaw = self._make_functions()
         self.reset()
+
+    def _make_functions(self) -> tuple[BufferedFunction, BufferedFunction]:
+        """``predict``'s one RK4 step over T and ``_yaw_terms`` as CasADi functions of the same model
+        (``auv_model.model``, ``rk4_step``), evaluated in place (``BufferedFunction``)."""
+        state, Theta, theta_hat = ca.SX.sym("state", 6), ca.SX.sym("Theta", 4), ca.SX.sym("theta_hat")
+        bias, zero, p = ca.vertcat(0.0, 0.0, theta_hat), ca.DM.zeros(3), self.p
+
+        def rhs(_t, s):
+            return model.state_derivative(s, model.tau_from_Theta(s[3], Theta, p) + bias, zero, p)
+        x = rk4_step(rhs, 0.0, state, self.T)   # one RK4 step over the sample time
+        nu = ca.SX.sym("nu", 3)
+        f = -ca.mtimes(model.C(nu, p), nu)[2] - ca.mtimes(model.D(nu, p), nu)[2]
+        return (BufferedFunction(ca.Function("bftc_predict", [state, Theta, theta_hat], [x])),
+                BufferedFunction(ca.Function("bftc_yaw_terms", [nu], [f])))
 
     def reset(self) -> None:
         self.chi = 0.0
@@ -300,19 +326,21 @@ class BacksteppingFTC:
     # ------------------------------------------------------------------ pieces
     def _yaw_terms(self, nu: np.ndarray) -> float:
         """f(nu) = -[C(nu) nu]_3 - [D(nu) nu]_3 from the model."""
-        return float(-(np.asarray(model.C(nu, self.p)) @ nu)[2] - (np.asarray(model.D(nu, self.p)) @ nu)[2])
+        self._yaw.args[0][:] = nu
+        self._yaw()
+        return float(self._yaw.res[0][0])
 
     def predict(self, state: np.ndarray, fault: FaultInfo) -> np.ndarray:
         """State one sample ahead under the command on its way (believed actuators + theta_hat)."""
         Theta = model.saturate(self.Theta_prev, self.p)
         Theta = model.apply_thruster_effectiveness(Theta, *fault.effectiveness)
         Theta = model.apply_rudder_stuck(Theta, fault.rudder_stuck, fault.alpha)
-        bias = np.array([0.0, 0.0, self.theta_hat])
-        zero = np.zeros(3)
-
-        def rhs(_t, s):
-            return model.state_derivative(s, model.tau_from_Theta(s[3], Theta, self.p) + bias, zero, self.p)
-        return integrate(rhs, 0.0, np.asarray(state, dtype=float), self.T, max_substep=self.T)
+        pred = self._predictor
+        pred.args[0][:] = state
+        pred.args[1][:] = Theta
+        pred.args[2][0] = self.theta_hat
+        pred()
+        return pred.res[0].copy()
 
     # ------------------------------------------------------------------ the law
     def step(self, meas: Measurement, psi_ref: float, fault: FaultInfo = FaultInfo()) -> Command:
