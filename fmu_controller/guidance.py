@@ -174,6 +174,7 @@ class LOSGuidance:
         if acceptance_radius < 0:
             raise ValueError(f"acceptance_radius = {acceptance_radius!r} m must be >= 0")
         self.wp = wp
+        self._points = [(float(px), float(py)) for px, py in wp]   # Python floats: no numpy scalars per sample
         self.lookahead, self.acceptance_radius = float(lookahead), float(acceptance_radius)
         self.leg = 0
 
@@ -182,7 +183,7 @@ class LOSGuidance:
         return len(self.wp) - 1
 
     def _leg_frame(self, k: int, x: float, y: float):
-        (xk, yk), (xn, yn) = self.wp[k], self.wp[k + 1]
+        (xk, yk), (xn, yn) = self._points[k], self._points[k + 1]
         angle = math.atan2(yn - yk, xn - xk)
         c, s = math.cos(angle), math.sin(angle)
         along = (x - xk) * c + (y - yk) * s
@@ -192,13 +193,13 @@ class LOSGuidance:
     def update(self, x: float, y: float) -> GuidanceOutput:
         while self.leg < self.n_legs - 1:
             _, along, _, length = self._leg_frame(self.leg, x, y)
-            xn, yn = self.wp[self.leg + 1]
+            xn, yn = self._points[self.leg + 1]
             if math.hypot(x - xn, y - yn) < self.acceptance_radius or along >= length:
                 self.leg += 1
             else:
                 break
         angle, along, cross, _ = self._leg_frame(self.leg, x, y)
-        xk, yk = self.wp[self.leg]
+        xk, yk = self._points[self.leg]
         x_ref, y_ref = xk + along * math.cos(angle), yk + along * math.sin(angle)
         return _output(angle + math.atan2(-cross, self.lookahead), x, y, x_ref, y_ref)
 
