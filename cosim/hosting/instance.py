@@ -42,17 +42,12 @@ import weakref
 from ctypes import byref, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Optional
+from typing import Any, Callable, Iterable, Optional, Sequence
 
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2ValueReference)
 
 from fmu_common.runtime import release_pythonfmu_guard, release_pythonfmu_guards
 
@@ -65,6 +60,12 @@ except ImportError:  # pragma: no cover - FMUs can be run without pythonfmu inst
     pass
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+_API_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
+_CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
+
+
+def _status(code: int) -> str:
+    return _STATUS[code] if 0 <= code < len(_STATUS) else str(code)
 
 # componentEnvironment id -> FmuInstance, for the one logger FMPy's proxy calls (see the module doc)
 _BY_ENV: "weakref.WeakValueDictionary[int, FmuInstance]" = weakref.WeakValueDictionary()
@@ -213,6 +214,81 @@ class FmuInstance:
                         for x in self._call("getString", self.slave.getString, refs)]
             out.update(zip(group, vals))
         return {n: out[n] for n in names}
+
+    # ------------------------------------------------------------------ prepared access (the master's hot path)
+    def reader(self, names: Sequence[str]) -> Callable[[], list]:
+        """A function that returns the current values of ``names``, in that order.
+
+        Value references are resolved and the ctypes buffers allocated once; each call is one raw
+        ``fmi2Get<Type>`` per type (fmpy's ``getReal`` builds both arrays on every call, which
+        was most of the master's own time per step).
+        """
+        groups = self._groups(names)
+        calls = []
+        for kind, (refs, slots) in groups.items():
+            fn = self.slave._functions[f"fmi2Get{_API_TYPE[kind]}"]
+            vr = (fmi2ValueReference * len(refs))(*refs)
+            buf = (_CTYPE[kind] * len(refs))()
+            calls.append((kind, fn, vr, len(refs), buf, slots))
+        out: list = [None] * len(names)
+        component = self.slave.component
+
+        def read() -> list:
+            for kind, fn, vr, n, buf, slots in calls:
+                status = fn(component, vr, n, buf)
+                if status > 1:
+                    raise FmuError(f"{self.name}: fmi2Get{_API_TYPE[kind]} failed (status {_status(status)})"
+                                   f"{self._recent_errors()}")
+                if kind == "Boolean":
+                    for i, slot in enumerate(slots):
+                        out[slot] = bool(buf[i])
+                else:
+                    for i, slot in enumerate(slots):
+                        out[slot] = buf[i]
+            return list(out)
+
+        return read
+
+    def writer(self, names: Sequence[str]) -> Callable[[Sequence[Any]], None]:
+        """A function that sets ``names`` to the values it is given (same order), prepared like :meth:`reader`.
+
+        Strings are set through fmpy's ``setString`` (they are not on the master's hot path).
+        """
+        groups = self._groups(names)
+        calls = []
+        for kind, (refs, slots) in groups.items():
+            if kind == "String":
+                calls.append((kind, None, refs, 0, None, slots))
+                continue
+            fn = self.slave._functions[f"fmi2Set{_API_TYPE[kind]}"]
+            vr = (fmi2ValueReference * len(refs))(*refs)
+            calls.append((kind, fn, vr, len(refs), (_CTYPE[kind] * len(refs))(), slots))
+        component = self.slave.component
+
+        def write(values: Sequence[Any]) -> None:
+            for kind, fn, vr, n, buf, slots in calls:
+                if fn is None:
+                    self._call("setString", self.slave.setString, vr, [str(values[i]) for i in slots])
+                    continue
+                for i, slot in enumerate(slots):
+                    buf[i] = values[slot]
+                status = fn(component, vr, n, buf)
+                if status > 1:
+                    raise FmuError(f"{self.name}: fmi2Set{_API_TYPE[kind]} failed (status {_status(status)})"
+                                   f"{self._recent_errors()}")
+
+        return write
+
+    def _groups(self, names: Sequence[str]) -> dict[str, tuple[list[int], list[int]]]:
+        """{FMI type: (value references, positions in ``names``)}."""
+        groups: dict[str, tuple[list[int], list[int]]] = {}
+        for slot, name in enumerate(names):
+            v = self.variable(name)
+            kind = "Integer" if v.type == "Enumeration" else v.type
+            refs, slots = groups.setdefault(kind, ([], []))
+            refs.append(v.valueReference)
+            slots.append(slot)
+        return groups
 
     # ------------------------------------------------------------------ life cycle
     def initialize(self, start_time: float = 0.0, stop_time: Optional[float] = None,
