@@ -22,6 +22,7 @@ from cosim.cli.options import (
     add_run_arguments,
     build_fmus,
     fail,
+    interruptible,
     select_run,
 )
 from cosim.cli.results import write_runs
@@ -38,7 +39,8 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m cosim.master",
         description="Run a case of the paper's simulation study (section 4) through the FMUs and write "
                     "CSVs, summary.json and figures.",
-        epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run.")
+        epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run, "
+               "130 interrupted (Ctrl-C; the previous results are left as they were).")
     add_run_arguments(parser, out_help="output directory (default: results/<case>/ under the current directory); "
                                        "replaced atomically when the run succeeds",
                       fault_info_help="override the controllers' fault_info parameter: 'oracle' (the controller is "
@@ -53,6 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+@interruptible
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Command-line entry point; returns the exit status."""
     parser = _parser()

@@ -6,6 +6,8 @@ and FMU log messages printed without breaking a progress bar.
 from __future__ import annotations
 
 import argparse
+import functools
+import os
 import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -14,7 +16,8 @@ from cosim.config.case import load_case
 from cosim.config.errors import ConfigError
 from cosim.hosting.instance import LogMessage
 
-__all__ = ["add_run_arguments", "CommandError", "select_run", "build_fmus", "Console", "fail"]
+__all__ = ["add_run_arguments", "CommandError", "select_run", "check_out_dir", "build_fmus", "Console", "fail",
+           "interruptible"]
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, out_help: str, fault_info_help: str) -> None:
@@ -44,19 +47,39 @@ def select_run(args: argparse.Namespace, default_out: Callable[[Any], Path]):
         case = load_case(args.case)
     except ConfigError as exc:
         raise CommandError(2, str(exc)) from None
-    if args.controllers:
+    if args.controllers is not None:   # given, even as '': never "all of them"
         chosen = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        if not chosen:
+            raise CommandError(2, f"--controllers {args.controllers!r} names no controller; choose from "
+                                  f"{', '.join(case.controllers)} (omit the option to run them all)")
         unknown = [c for c in chosen if c not in case.controllers]
-        if unknown or not chosen:
+        if unknown:
             raise CommandError(2, f"--controllers: unknown controller(s) {unknown} for {case.name}; "
                                   f"choose from {', '.join(case.controllers)}")
     else:
         chosen = list(case.controllers)
     out_dir = args.out if args.out is not None else default_out(case)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise CommandError(2, f"--out: {out_dir} exists and is not a directory")
+    check_out_dir(out_dir)
     overrides = {"fault_info": args.fault_info} if args.fault_info else {}
     return case, chosen, out_dir, overrides
+
+
+def check_out_dir(out_dir: Path, option: str = "--out") -> None:
+    """CommandError(2, ...) unless ``out_dir`` is, or can be made as, a directory we may write.
+
+    Refused: an existing file; a path below a file (``results.csv/case1``); a nearest existing
+    parent that is not writable.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CommandError(2, f"{option}: {out_dir} exists and is not a directory")
+    for parent in out_dir.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise CommandError(2, f"{option}: {out_dir} is below {parent}, which is a file, not a directory")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise CommandError(2, f"{option}: cannot create {out_dir}: {parent} is not writable")
+            break
 
 
 def build_fmus(case, chosen: Sequence[str]) -> None:
@@ -94,3 +117,16 @@ def fail(code: int, message: str) -> int:
     return code
 
 
+def interruptible(main: Callable[..., int]) -> Callable[..., int]:
+    """Decorate a command's ``main``: Ctrl-C anywhere in it returns 130 with one line.
+
+    The results writer (:func:`cosim.cli.results.write_runs`) reports an interrupted run itself;
+    this catches the interrupts before and after it (loading, building, checking FMUs).
+    """
+    @functools.wraps(main)
+    def wrapper(*args, **kwargs) -> int:
+        try:
+            return main(*args, **kwargs)
+        except KeyboardInterrupt:
+            return fail(130, "interrupted; no results written")
+    return wrapper

@@ -59,7 +59,7 @@ def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, ou
     except failures as exc:
         return fail(1, f"{case.name} [{current}]: {exc}; no results written")
     except KeyboardInterrupt:
-        return fail(130, "interrupted; no results written")
+        return fail(130, f"interrupted; no results written ({out_dir} left as it was)")
     except Exception as exc:  # noqa: BLE001 - e.g. disk full: one line, exit 1
         where = f" [{current}]" if current else ""
         return fail(1, f"{case.name}{where}: {type(exc).__name__}: {exc}; no results written")

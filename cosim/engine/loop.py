@@ -27,9 +27,20 @@ Algorithm, on fmpy's FMU2Slave through :class:`cosim.hosting.instance.FmuInstanc
 A failed FMU call stops the run with a :class:`RunError` naming the instance, the time and the
 FMU's own message; FMU log messages go to ``on_log`` as they arrive; the FMUs are freed and
 their extracted folders removed whatever happens.
+
+Ctrl-C: a pythonfmu FMU runs its Python code in our interpreter, so Python's default SIGINT
+handler would raise KeyboardInterrupt *inside* an FMU callback, where pythonfmu turns it into a
+fatal FMU error (a crash report, exit 1). While it runs in the main thread, :func:`run_system`
+therefore replaces the default handler with one that only records the request
+(:class:`DeferredInterrupt`); the loop checks it between FMI calls and raises KeyboardInterrupt
+from its own code, after the FMUs were left at a step boundary. A second Ctrl-C raises at once
+(for an FMU that hangs); a fatal FMU error after a request is reported as the interrupt it is.
+The previous handler is restored when the run ends.
 """
 from __future__ import annotations
 
+import signal
+import threading
 from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
@@ -39,11 +50,48 @@ from cosim.engine.system import System, validate_system
 from cosim.hosting.instance import FmuError, FmuInstance, LogMessage
 from cosim.hosting.variables import start_value
 
-__all__ = ["RunError", "Modifiers", "run_system"]
+__all__ = ["RunError", "Modifiers", "DeferredInterrupt", "run_system"]
 
 
 class RunError(RuntimeError):
     """A co-simulation run failed (an FMU call returned an error)."""
+
+
+class DeferredInterrupt:
+    """Context manager: Ctrl-C (SIGINT) is recorded, not raised, until :meth:`check` is called.
+
+    Installed only in the main thread and only over Python's default handler (a caller's own
+    handler, or SIGINT ignored, is left alone). A second SIGINT raises KeyboardInterrupt at once.
+    On leaving, the previous handler is restored; a request not yet acted on is raised then.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt if Ctrl-C was pressed since the context was entered."""
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> "DeferredInterrupt":
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+        if exc_type is None and self.requested:
+            raise KeyboardInterrupt
+        return False
 
 
 @dataclass
@@ -83,12 +131,19 @@ def run_system(system: System, coupling: Optional[str] = None,
     Returns
     -------
     DataFrame with columns ``time`` and ``<instance>.<variable>`` (every output), N + 1 rows.
-    """
-    import pandas as pd
 
+    Ctrl-C during the run raises KeyboardInterrupt from the loop, never from inside an FMU (see the module doc).
+    """
     coupling = coupling or system.coupling
     if coupling not in COUPLINGS:
         raise ValueError(f"coupling {coupling!r} is not one of {', '.join(COUPLINGS)}")
+    with DeferredInterrupt() as interrupt:
+        return _run(system, coupling, on_log, progress, interrupt)
+
+
+def _run(system: System, coupling: str, on_log, progress, interrupt: DeferredInterrupt):
+    import pandas as pd
+
     h, n_steps = system.step, system.n_steps
     instances: dict[str, FmuInstance] = {}
     where = {"instance": None, "t": 0.0}
@@ -96,6 +151,7 @@ def run_system(system: System, coupling: Optional[str] = None,
         for f in system.fmus:
             where["instance"] = f.name
             instances[f.name] = FmuInstance(f.fmu, f.name, on_log=on_log)
+            interrupt.check()
         system = validate_system(system, {n: i.variables for n, i in instances.items()})
         order = [f.name for f in system.fmus]
         out_names = {n: instances[n].names("output") for n in order}
@@ -163,6 +219,7 @@ def run_system(system: System, coupling: Optional[str] = None,
 
         # ---- stepping
         for n in range(n_steps):
+            interrupt.check()
             t = n * h
             where["t"] = t
             while k < len(events) and apply_step(events[k].time, h) <= n:
@@ -189,6 +246,8 @@ def run_system(system: System, coupling: Optional[str] = None,
                 progress(1)
         return pd.DataFrame(rows, columns=columns)
     except FmuError as exc:
+        if interrupt.requested:   # a second Ctrl-C inside an FMU callback: an interrupt, not a failure
+            raise KeyboardInterrupt from None
         message = str(exc)
         if "at t =" not in message:
             message += f" (at t = {where['t']:.6g} s)"

@@ -40,10 +40,12 @@ from cosim.cli.options import (
     add_run_arguments,
     build_fmus,
     fail,
+    interruptible,
     select_run,
 )
 from cosim.config.case import CASES_DIR
 from cosim.config.errors import CaseError, ScenarioError
+from cosim.engine.loop import DeferredInterrupt
 from cosim.engine.system import System, build_system
 from cosim.hosting.variables import describe
 
@@ -198,14 +200,18 @@ def run_ssp(ssp: Path | str, scenario: Optional[Path | str], system: System,
                 raise LibcosimError(f"libcosim could not load the scenario {scenario}: {_last_error()}")
         done = 0
         chunk = max(1, min(100, n_steps))
-        while done < n_steps:
-            k = min(chunk, n_steps - done)
-            if not execution.step(k):
-                t = execution.status().current_time * 1e-9
-                raise LibcosimError(f"libcosim step failed at t = {t:.6g} s: {' '.join(_last_error().split())}")
-            done += k
-            if progress is not None:
-                progress(k)
+        with DeferredInterrupt() as interrupt:   # Ctrl-C acted on between chunks, never inside an FMU
+            while done < n_steps:
+                interrupt.check()
+                k = min(chunk, n_steps - done)
+                if not execution.step(k):
+                    if interrupt.requested:
+                        raise KeyboardInterrupt
+                    t = execution.status().current_time * 1e-9
+                    raise LibcosimError(f"libcosim step failed at t = {t:.6g} s: {' '.join(_last_error().split())}")
+                done += k
+                if progress is not None:
+                    progress(k)
 
         columns: dict[str, list[Any]] = {"time": [n * h for n in range(n_steps + 1)]}
         for name in order:
@@ -259,7 +265,8 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m cosim.libcosim",
         description="Run a case through OSP libcosim (libcosimpy) from its generated SSP and scenario, and "
                     "write the same CSVs, summary.json and figures as python -m cosim.master.",
-        epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run.")
+        epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run, "
+               "130 interrupted (Ctrl-C; the previous results are left as they were).")
     add_run_arguments(parser, out_help="output directory (default: results/<case>-libcosim/); replaced atomically "
                                        "on success",
                       fault_info_help="override the controllers' fault_info parameter (written into the SSP's binding)")
@@ -267,6 +274,7 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+@interruptible
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Command-line entry point; returns the exit status."""
     parser = _parser()

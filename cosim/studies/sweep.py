@@ -730,6 +730,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("error: --workers must be >= 1", file=sys.stderr)
         return 2
     out_dir = args.out if args.out is not None else Path("results") / "sweeps" / spec.name
+    from cosim.cli.options import CommandError, check_out_dir
+    try:
+        check_out_dir(out_dir)
+    except CommandError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.code
     if args.dry_run:
         for r in runs:
             rec = _load_record(out_dir, r["key"])
