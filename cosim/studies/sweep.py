@@ -75,8 +75,8 @@ from cosim.config.errors import CaseError, ScenarioError
 from cosim.config.scenario import parse_scenario
 from cosim.engine.system import System, build_system
 
-__all__ = ["SweepError", "Spec", "load_spec", "expand", "make_system", "run_point", "run_sweep", "FmuFiles",
-           "load_results", "SWEEPS_DIR", "main"]
+__all__ = ["SweepError", "ClusterError", "Spec", "load_spec", "expand", "make_system", "run_point", "run_sweep",
+           "FmuFiles", "check_workers", "check_worker_fmus", "use_fmu_build", "load_results", "SWEEPS_DIR", "main"]
 
 SWEEPS_DIR = COSIM_DIR / "sweeps"
 CONTROLLERS = {
@@ -425,13 +425,185 @@ def _worker_fmu_dir(plugin_name: str) -> Optional[Path]:
     return plugin.directory
 
 
+_LOADED_BUILD: dict[str, Optional[str]] = {"digest": None}
+"""The FMU build (plugin digest) whose Python code this worker process has imported."""
+
+
+def _bundled_module_names(fmu_dir: Path) -> set[str]:
+    """Top-level names of the Python code the FMUs in ``fmu_dir`` bring: the bundled packages and each
+    FMU's slave script (``resources/slavemodule.txt``)."""
+    import zipfile
+
+    from cosim.fmus.builder import BUNDLED_PACKAGES
+
+    names = set(BUNDLED_PACKAGES)
+    for fmu in Path(fmu_dir).glob("*.fmu"):
+        try:
+            with zipfile.ZipFile(fmu) as zf:
+                names.add(zf.read("resources/slavemodule.txt").decode().strip())
+        except (OSError, KeyError, zipfile.BadZipFile):
+            continue
+    return names
+
+
+def use_fmu_build(digest: str, fmu_dir: Path) -> int:
+    """Make the next FMU instance in this process run the code of the build ``digest`` (in ``fmu_dir``).
+
+    A pythonfmu FMU imports its slave script and packages by name from its ``resources/``, and Python
+    caches modules by name: a long-lived worker that ran an earlier build (or imported the installed
+    ``auv_model``/``fmu_*`` packages) would step the new FMUs with the old code. When the build changes,
+    the modules of the bundled names are dropped from ``sys.modules`` so the new FMUs import their own.
+    Returns how many modules were dropped. Call only while no FMU instance is alive in the process
+    (a sweep worker runs one task at a time).
+    """
+    if _LOADED_BUILD["digest"] == digest:
+        return 0
+    names = _bundled_module_names(fmu_dir)
+    stale = [m for m in sys.modules if m.split(".")[0] in names]
+    for m in stale:
+        del sys.modules[m]
+    _LOADED_BUILD["digest"] = digest
+    return len(stale)
+
+
 def _dask_task(run, system, fault_t, plugin_name, keep_trace):
-    """What each Dask task executes: find the worker's FMU copies, then :func:`run_point`."""
+    """What each Dask task executes: find the worker's FMU copies, use their code, then :func:`run_point`."""
     try:
         fmu_dir = _worker_fmu_dir(plugin_name)
+        use_fmu_build(plugin_name, fmu_dir)
     except Exception as exc:  # noqa: BLE001
         return {**run, "ok": False, "error": f"{type(exc).__name__}: {exc}", "metrics": {}, "elapsed_s": 0.0}
     return run_point(run, system, fault_t, fmu_dir, keep_trace)
+
+
+# ====================================================================== checking the workers
+class ClusterError(RuntimeError):
+    """The cluster cannot run the sweep (a worker lacks something, no worker, or no progress in time)."""
+
+
+WORKER_MODULES = ("cosim.studies.sweep", "fmpy", "numpy", "scipy", "pandas", "casadi")
+"""What a worker must import: the task code and what the FMUs' Python code needs."""
+
+
+def _environment_probe():
+    """The function :func:`check_workers` runs on every worker (and on the client, for comparison).
+
+    It is made here, as a local function, so that cloudpickle ships it by value: a worker that cannot
+    import ``cosim`` can still run it and say so (a function of this module would fail to unpickle).
+    """
+    def probe(modules=WORKER_MODULES):
+        import hashlib
+        import importlib
+        import importlib.metadata
+        import importlib.util
+        import os
+        import sys
+        from pathlib import Path
+
+        report = {"python": sys.version.split()[0], "missing": [], "version": None, "code": None}
+        for name in modules:
+            try:
+                importlib.import_module(name)
+            except BaseException as exc:  # noqa: BLE001 - anything that stops an import is a finding
+                report["missing"].append(f"{name} ({type(exc).__name__}: {exc})")
+        try:
+            report["version"] = importlib.metadata.version("auv-ftmpc-fmu")
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            spec = importlib.util.find_spec("cosim")
+            root = Path(spec.origin).parent if spec and spec.origin else None
+        except BaseException:  # noqa: BLE001
+            root = None
+        if root is not None:
+            digest = hashlib.sha256()
+            for path in sorted(root.rglob("*.py")):
+                if "__pycache__" not in path.parts:
+                    digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+            report["code"] = digest.hexdigest()[:16]
+            report["where"] = str(root)
+        report["host"] = f"{os.uname().nodename}:{os.getpid()}"
+        return report
+    return probe
+
+
+def _fmu_probe():
+    """Run on each worker after the plugin is registered: {file: sha256} of its FMU copies (None: no plugin)."""
+    def probe(plugin_name, dask_worker=None):
+        import hashlib
+        from pathlib import Path
+
+        plugin = dask_worker.plugins.get(plugin_name) if dask_worker is not None else None
+        directory = getattr(plugin, "directory", None)
+        if directory is None:
+            return None
+        return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in Path(directory).glob("*.fmu")}
+    return probe
+
+
+def _worker_label(client, address: str) -> str:
+    info = client.scheduler_info().get("workers", {}).get(address, {})
+    name = info.get("name")
+    return f"worker {name} ({address})" if name not in (None, address) else f"worker {address}"
+
+
+def check_workers(client, timeout: float = 60.0) -> dict[str, dict[str, Any]]:
+    """Check that every worker can run sweep tasks like the client would: it imports ``cosim`` and what the
+    FMUs need, and has the client's package version and ``cosim`` code. Returns the reports by address.
+
+    Raises :class:`ClusterError` naming each worker and what it lacks (one line), or when no worker
+    answers within ``timeout`` seconds.
+    """
+    probe = _environment_probe()
+    here = probe()
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+        reports = client.run(probe, on_error="return", callback_timeout=timeout)
+    except (TimeoutError, OSError) as exc:
+        raise ClusterError(f"no Dask worker answered within {timeout:g} s ({type(exc).__name__}: {exc})") from None
+    problems = []
+    for address, report in sorted(reports.items()):
+        who = _worker_label(client, address)
+        if isinstance(report, BaseException):
+            problems.append(f"{who}: the check itself failed ({type(report).__name__}: {report})")
+            continue
+        if report["missing"]:
+            problems.append(f"{who} cannot import {', '.join(report['missing'])}")
+        elif report["version"] != here["version"]:
+            problems.append(f"{who} has auv-ftmpc-fmu {report['version']}, the client {here['version']}")
+        elif report["code"] != here["code"]:
+            problems.append(f"{who} runs other cosim code ({report.get('where')}, fingerprint {report['code']}; "
+                            f"the client's is {here['code']})")
+    if problems:
+        raise ClusterError("; ".join(problems) + ": install the same version of the project on every worker "
+                           "(pip install -e '.[test]' or the same wheel)")
+    return reports
+
+
+def check_worker_fmus(client, plugin: "FmuFiles", timeout: float = 60.0) -> None:
+    """After ``client.register_plugin(plugin)``: every worker holds the FMU files the client ships, byte for
+    byte. Raises :class:`ClusterError` naming the worker and the missing or different files."""
+    import hashlib
+
+    expected = {name: hashlib.sha256(data).hexdigest() for name, data in plugin.files.items()}
+    try:
+        reports = client.run(_fmu_probe(), plugin.name, on_error="return", callback_timeout=timeout)
+    except (TimeoutError, OSError) as exc:
+        raise ClusterError(f"the workers did not report their FMU copies within {timeout:g} s "
+                           f"({type(exc).__name__}: {exc})") from None
+    problems = []
+    for address, got in sorted(reports.items()):
+        who = _worker_label(client, address)
+        if isinstance(got, BaseException):
+            problems.append(f"{who}: could not list its FMU copies ({type(got).__name__}: {got})")
+        elif got is None:
+            problems.append(f"{who} has no FMU plugin {plugin.name!r} installed")
+        else:
+            bad = sorted(n for n, h in expected.items() if got.get(n) != h)
+            if bad:
+                problems.append(f"{who} lacks or has different copies of {', '.join(bad)}")
+    if problems:
+        raise ClusterError("; ".join(problems))
 
 
 # ====================================================================== FMUs to the workers
@@ -590,13 +762,49 @@ def _fmu_files(systems: Iterable[System]) -> tuple[dict[str, bytes], dict[Path, 
     return files, names
 
 
+def _completed(client, futures: list, worker_timeout: float, stall_timeout: Optional[float]):
+    """Yield the futures as they finish, like ``distributed.as_completed``, but never wait unbounded:
+    :class:`ClusterError` when the cluster has had no worker for ``worker_timeout`` s, or when no future
+    has finished for ``stall_timeout`` s."""
+    from distributed import wait
+
+    pending = set(futures)
+    last_progress = last_worker = time.monotonic()
+    while pending:
+        try:
+            finished, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            finished = set()
+        now = time.monotonic()
+        if finished:
+            last_progress = now
+            yield from list(finished)
+            continue
+        if client.scheduler_info().get("workers"):
+            last_worker = now
+        elif now - last_worker > worker_timeout:
+            raise ClusterError(f"the cluster has had no worker for {worker_timeout:g} s; {len(pending)} run(s) "
+                               f"not done (finished runs are stored: rerun to resume)")
+        if stall_timeout is not None and now - last_progress > stall_timeout:
+            raise ClusterError(f"no run finished in {stall_timeout:g} s; {len(pending)} run(s) not done "
+                               f"(a stuck worker? finished runs are stored: rerun to resume)")
+
+
 def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, client=None,
               scheduler: Optional[str] = None, n_workers: Optional[int] = None, keep_traces: bool = False,
               plots: bool = True, progress: bool = True, retry_failed: bool = True,
-              runs: Optional[list[dict[str, Any]]] = None, on_message=None) -> SweepResult:
+              runs: Optional[list[dict[str, Any]]] = None, on_message=None,
+              worker_timeout: float = 60.0, stall_timeout: Optional[float] = 1800.0) -> SweepResult:
     """Run (or resume) a sweep; return its table. ``client``: an existing ``distributed.Client``
     (else one is made: on ``scheduler`` if given, otherwise on a new LocalCluster of ``n_workers``
-    single-threaded worker processes, default one per core). ``runs``: a subset of ``expand(spec)``."""
+    single-threaded worker processes, default one per core). ``runs``: a subset of ``expand(spec)``.
+
+    Before anything is submitted every worker is checked (:func:`check_workers`, then
+    :func:`check_worker_fmus` once the FMUs are uploaded). No wait is unbounded: connecting and the
+    checks give up after ``worker_timeout`` s, and the sweep stops with :class:`ClusterError` when no
+    worker is left for ``worker_timeout`` s or no run finishes for ``stall_timeout`` s (None: no
+    limit); the runs that finished are stored, so a rerun resumes.
+    """
     from cosim.fmus.builder import FMUS, ensure_built
     say = on_message or (lambda text: print(text, file=sys.stderr))
     if not isinstance(spec, Spec):
@@ -632,27 +840,33 @@ def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, 
             if client is None:
                 from distributed import Client, LocalCluster
                 if scheduler:
-                    client = own_client = Client(scheduler)
+                    try:
+                        client = own_client = Client(scheduler, timeout=worker_timeout)
+                    except (OSError, TimeoutError) as exc:
+                        raise ClusterError(f"cannot reach the Dask scheduler at {scheduler} within "
+                                           f"{worker_timeout:g} s ({type(exc).__name__}: {exc})") from None
                 else:
                     own_cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
                                                processes=True, dashboard_address=None)
                     client = own_client = Client(own_cluster)
+            check_workers(client, timeout=worker_timeout)
             client.register_plugin(plugin)
+            check_worker_fmus(client, plugin, timeout=worker_timeout)
             n_workers_used = len(client.scheduler_info().get("workers", {}))
             start = time.perf_counter()
             futures = [client.submit(_dask_task, r, *systems[r["key"]], plugin.name, keep_traces,
                                      key=f"sweep-run-{r['key']}-{plugin.digest}", pure=False) for r in todo]
-            from distributed import as_completed
+            run_of = {fut.key: r for fut, r in zip(futures, todo)}
             bar = None
             if progress:
                 from tqdm import tqdm
                 bar = tqdm(total=len(runs), initial=len(done), desc=f"sweep {spec.name}", unit="run", file=sys.stderr)
             try:
-                for fut in as_completed(futures):
+                for fut in _completed(client, futures, worker_timeout, stall_timeout):
                     try:
                         record = fut.result()
                     except Exception as exc:  # noqa: BLE001 - the task itself died (e.g. the worker was lost)
-                        run = todo[futures.index(fut)]
+                        run = run_of[fut.key]
                         record = {**run, "ok": False, "error": f"{type(exc).__name__}: {exc}", "metrics": {},
                                   "elapsed_s": None}
                     record = _store(out_dir, record)
@@ -669,6 +883,9 @@ def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, 
             finally:
                 if bar is not None:
                     bar.close()
+                unfinished = [f for f in futures if not f.done()]
+                if unfinished and own_client is None:   # the caller's client: leave it without our tasks
+                    client.cancel(unfinished)
             elapsed = time.perf_counter() - start
         finally:
             if own_client is not None:
@@ -699,7 +916,9 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m cosim.sweep",
                                 description="Run a fault-tolerance envelope sweep (many co-simulations) on Dask.",
                                 epilog="Exit status: 0 all runs succeeded, 1 some runs failed, 2 a bad spec or "
-                                       "arguments, 130 interrupted (finished runs are kept; rerun to resume).")
+                                       "arguments, 3 the cluster cannot run it (a worker check failed, no worker, "
+                                       "or no run finished in --stall-timeout), 130 interrupted (finished runs "
+                                       "are kept; rerun to resume).")
     p.add_argument("spec", help="a sweep spec .toml (or the name of one in cosim/sweeps/)")
     p.add_argument("--out", type=Path, metavar="DIR", help="output directory (default results/sweeps/<spec>/)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -711,6 +930,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-retry-failed", action="store_true", help="on resume, keep failed runs as they are")
     p.add_argument("--dry-run", action="store_true", help="list the runs (and which are done) without running")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
+    p.add_argument("--worker-timeout", type=float, default=60.0, metavar="S",
+                   help="give up when the scheduler, the workers' checks or any worker at all are missing for S "
+                        "seconds (default 60)")
+    p.add_argument("--stall-timeout", type=float, default=1800.0, metavar="S",
+                   help="give up when no run finishes for S seconds (default 1800; 0: no limit)")
     return p
 
 
@@ -747,7 +971,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         result = run_sweep(spec, out_dir, scheduler=args.scheduler, n_workers=args.workers,
                            keep_traces=args.keep_traces, plots=not args.no_plots,
                            progress=not args.quiet and sys.stderr.isatty(), retry_failed=not args.no_retry_failed,
-                           runs=runs)
+                           runs=runs, worker_timeout=args.worker_timeout,
+                           stall_timeout=args.stall_timeout or None)
+    except ClusterError as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print("interrupted; finished runs are stored, rerun the same command to resume", file=sys.stderr)
         return 130
