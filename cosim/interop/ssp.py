@@ -8,7 +8,9 @@ From the same case file the master reads (:mod:`cosim.config.case`), for each of
   connected input of every FMU (with its type and unit, the units under ``<ssd:Units>``), the
   parameter values
   the master would set (the case's parameters, the controller's own, and overrides such as
-  ``--fault-info``) as one inline parameter set per component, every connection of the case,
+  ``--fault-info``) as one inline parameter set per component, all of them named after the
+  package (``case1-ftmpc``: a host that applies one named parameter set applies every
+  component's bindings), every connection of the case,
   and ``<ssd:DefaultExperiment>`` with the run's start and stop time and the OSP annotation
   ``<osp:FixedStepAlgorithm baseStepSize="step"/>``, without which libcosim's
   ``cosim_ssp_execution_create`` has no algorithm to run with. A parameter binding is a
@@ -173,7 +175,7 @@ def ssd_xml(system: System, variables: Mapping[str, Mapping[str, Any]], name: st
         if params:
             binding = ET.SubElement(ET.SubElement(comp, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
             pset = ET.SubElement(ET.SubElement(binding, _q("ssd", "ParameterValues")), _q("ssv", "ParameterSet"),
-                                 {"version": "1.0", "name": f"{name}.{f.name}"})
+                                 {"version": "1.0", "name": name})   # one set name per package
             plist = ET.SubElement(pset, _q("ssv", "Parameters"))
             for key, value in params.items():
                 var = variables[f.name][key]
