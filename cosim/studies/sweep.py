@@ -953,6 +953,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.workers is not None and args.workers < 1:
         print("error: --workers must be >= 1", file=sys.stderr)
         return 2
+    if not args.worker_timeout > 0 or not args.stall_timeout >= 0:
+        print("error: --worker-timeout must be > 0 s and --stall-timeout >= 0 s (0: no limit)", file=sys.stderr)
+        return 2
     out_dir = args.out if args.out is not None else Path("results") / "sweeps" / spec.name
     from cosim.cli.options import CommandError, check_out_dir
     try:
