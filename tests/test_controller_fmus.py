@@ -34,7 +34,7 @@ def jacobi_loop(paths, controller="FTMPC", ctrl_params=None, stop=4.0, fault=(1.
             plant.set({**{n: c[n] for n in CMD}, "rudder_stuck": stuck,
                        "rudder_stuck_angle": fault[1] if stuck else 0.0})
             ctrl.set({**{MEAS[n]: y[n] for n in MEAS}, "psi_ref": 0.0, "fault_rudder_stuck": stuck,
-                      "fault_rudder_angle": fault[1] if stuck else 0.0})
+                      "fault_rudder_stuck_angle": fault[1] if stuck else 0.0})
             plant.do_step(t, h)
             ctrl.do_step(t, h)
             rows.append({"time": t, **y, **c})
@@ -91,9 +91,9 @@ def test_nonfinite_input_is_refused_and_the_fmu_frees_cleanly(paths, controller)
 
 def test_bad_controller_parameters_fail_initialisation_with_a_message(paths):
     with FmuInstance(paths["FTMPC"], "controller") as ctrl:
-        ctrl.initialize(parameters={"fault_info": "crystal-ball"})
-        with pytest.raises(FmuError, match="fault_info"):
-            ctrl.do_step(0.0, 0.01)
+        with pytest.raises(FmuError, match="exitInitializationMode"):
+            ctrl.initialize(parameters={"fault_info": "crystal-ball"})
+        assert any("fault_info" in m.message and m.status == "FATAL" for m in ctrl.messages)
 
 
 def test_ftmpc_state_round_trip(paths):

@@ -25,7 +25,8 @@ the heap's state, hence an abort in some runs only, after the results were writt
 unloaded by ``dlclose`` runs the two in the other order and is safe, but the first pythonfmu
 library loaded in a process can never be unloaded (it defines GNU-unique symbols), so it is
 always still there at exit. Our FMUs guard against it themselves (``fmu_common.runtime``); for
-any other pythonfmu FMU, :meth:`FmuInstance.close` calls the library's
+any other pythonfmu FMU, :meth:`FmuInstance.close` calls the library's (through
+``fmu_common.runtime``, the one module that knows pythonfmu's binaries)
 ``finalizePythonInterpreter`` after freeing the instance, which empties the guard while it is
 alive, and an ``atexit`` hook does the same for every pythonfmu library still loaded (e.g. by
 libcosim); an emptied guard makes both exit-time destructors no-ops. See docs/hosting.md.
@@ -33,9 +34,7 @@ libcosim); an emptied guard makes both exit-time destructors no-ops. See docs/ho
 from __future__ import annotations
 
 import atexit
-import ctypes
 import itertools
-import os
 import shutil
 import sys
 import threading
@@ -54,6 +53,8 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
+
+from fmu_common.runtime import release_pythonfmu_guard, release_pythonfmu_guards
 
 # Import the installed pythonfmu before any FMU is loaded: a pythonfmu FMU loaded in-process imports
 # `pythonfmu` from its own resources/ (deleted on close) when it is not imported yet, and every later
@@ -85,55 +86,7 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
         pass
 
 
-def _release_pythonfmu_state(lib) -> bool:
-    """Empty a pythonfmu binary's static interpreter guard (see the module doc); False if not pythonfmu's."""
-    fn = getattr(lib, "finalizePythonInterpreter", None)
-    if fn is None:
-        return False
-    fn.restype, fn.argtypes = None, []
-    fn()
-    return True
-
-
-def loaded_fmu_libraries() -> list[str]:
-    """Paths of the FMU binaries (``.../binaries/linux64/*.so``) mapped into this process (Linux)."""
-    try:
-        with open("/proc/self/maps") as fh:
-            lines = fh.readlines()
-    except OSError:
-        return []
-    paths = []
-    for line in lines:
-        parts = line.split(None, 5)
-        if len(parts) == 6 and "/binaries/linux64/" in parts[5]:
-            path = parts[5].strip()
-            path = path[:-len(" (deleted)")] if path.endswith(" (deleted)") else path
-            if path.endswith(".so") and path not in paths:
-                paths.append(path)
-    return paths
-
-
-def release_pythonfmu_runtimes() -> int:
-    """Empty the interpreter guard of every pythonfmu library still loaded; return how many.
-
-    Safe while instances still exist (each keeps its own reference to the guard) and in a process
-    whose interpreter was started by the host (the guard then never finalizes Python).
-    """
-    count = 0
-    mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_LAZY", 1)
-    for path in loaded_fmu_libraries():
-        try:
-            lib = ctypes.CDLL(path, mode=mode)   # the loaded library itself (no new load), even if deleted
-        except OSError:
-            continue
-        try:
-            count += _release_pythonfmu_state(lib)
-        except Exception:  # noqa: BLE001 - best effort at exit
-            pass
-    return count
-
-
-atexit.register(release_pythonfmu_runtimes)
+atexit.register(release_pythonfmu_guards)
 
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 _ALLOCATE = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -197,7 +150,14 @@ class FmuInstance:
             self._on_log(msg)
 
     def _recent_errors(self) -> str:
+        """The FMU's own reason for the last failure: the first line of its last error message that is
+        not pythonfmu's generic wrapper (``Fatal py exception encountered: ...``)."""
         errors = [m.message for m in self.messages if m.status in ("ERROR", "FATAL", "DISCARD")]
+        for message in reversed(errors):
+            lines = [ln.strip() for ln in message.strip().splitlines() if ln.strip()]
+            reasons = [ln for ln in lines if not ln.startswith("Fatal py exception encountered")]
+            if reasons:
+                return "; FMU said: " + reasons[0]
         return ("; FMU said: " + errors[-1].strip().splitlines()[0]) if errors else ""
 
     def _call(self, what: str, fn: Callable, *args):
@@ -298,7 +258,7 @@ class FmuInstance:
                 pass
             try:   # FMU2Slave.freeInstance, with the pythonfmu guard emptied before the library goes
                 self.slave.fmi2FreeInstance(self.slave.component)
-                _release_pythonfmu_state(self.slave.dll)
+                release_pythonfmu_guard(self.slave.dll)
             except Exception:  # noqa: BLE001
                 pass
             try:
