@@ -45,7 +45,7 @@ def spec_file(tmp_path: Path, base_case: str, name: str = "tiny") -> Path:
         fault_info = "oracle"
         fault_type = "rudder_stuck"
         fault_time = 1.0
-        alpha_deg = 20.0
+        rudder_stuck_angle_deg = 20.0
     """))
     return path
 
@@ -138,12 +138,10 @@ def heavier_plant(src: Path, dest: Path) -> Path:
 def test_a_long_lived_worker_runs_the_build_it_is_shipped_not_the_one_it_loaded_first(fmus, cluster, tmp_path):
     c, client = cluster
     case_text = (COSIM_DIR / "cases" / "case1.toml").read_text()
-    scenario = (COSIM_DIR / "scenarios" / "case1.json").resolve()
     heavy = heavier_plant(fmus["AUVPlant"], tmp_path / "AUVPlant-heavy.fmu")
-    case_text = case_text.replace('scenario = "../scenarios/case1.json"', f'scenario = "{scenario}"')
-    assert f'scenario = "{scenario}"' in case_text
     heavy_case = tmp_path / "heavy-case1.toml"
-    heavy_case.write_text(case_text.replace('fmu = "AUVPlant"', f'fmu = "{heavy}"', 1))
+    assert case_text.count('fmu = "AUVPlant"') == 1
+    heavy_case.write_text(case_text.replace('fmu = "AUVPlant"', f'fmu = "{heavy}"'))
 
     def metrics(result):
         (key,) = result.table["key"]
