@@ -251,3 +251,14 @@ def test_case_system_puts_the_chosen_controller_into_the_controller_instance(tmp
     assert system.fmu("controller").fmu == test_fmus["Gain"]
     assert system.fmu("controller").parameters == {"k": 2.0, "fail_at": 0.05, "offset": 1.0}
     assert build_system(case, "good", validate=False).fmu("controller").parameters == {"k": 3.0}
+
+
+def test_a_run_reports_its_timing_beside_its_results(test_fmus):
+    df = run_system(chain(test_fmus))
+    timing = df.attrs["run"]
+    n_steps = len(df) - 1
+    assert set(timing.do_step_s) == {"source", "gain"}
+    assert all(len(v) == n_steps and min(v) > 0 for v in timing.do_step_s.values())
+    assert timing.simulated_s == pytest.approx(df["time"].iloc[-1])
+    assert 0 < timing.master_s < timing.loop_s and timing.startup_s > 0
+    assert timing.real_time_factor == pytest.approx(timing.simulated_s / timing.loop_s)

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
@@ -94,6 +95,26 @@ class DeferredInterrupt:
         return False
 
 
+@dataclass(frozen=True)
+class RunTiming:
+    """Wall-clock figures of one run (``DataFrame.attrs["run"]`` of :func:`run_system`'s result)."""
+
+    startup_s: float                      # instantiation, checks and FMI initialisation
+    loop_s: float                         # the stepping loop
+    simulated_s: float
+    do_step_s: dict[str, list[float]]     # each instance's doStep wall times, one per step
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second of the stepping loop (start-up excluded)."""
+        return self.simulated_s / self.loop_s if self.loop_s > 0 else float("inf")
+
+    @property
+    def master_s(self) -> float:
+        """The loop's time outside the FMUs' doStep: the master's own work plus every get and set."""
+        return self.loop_s - sum(sum(v) for v in self.do_step_s.values())
+
+
 @dataclass
 class Modifiers:
     """The overrides and biases in force, keyed by (model, variable)."""
@@ -144,6 +165,7 @@ def run_system(system: System, coupling: Optional[str] = None,
 def _run(system: System, coupling: str, on_log, progress, interrupt: DeferredInterrupt):
     import pandas as pd
 
+    begun = time.perf_counter()
     h, n_steps = system.step, system.n_steps
     instances: dict[str, FmuInstance] = {}
     where = {"instance": None, "t": 0.0}
@@ -217,7 +239,36 @@ def _run(system: System, coupling: str, on_log, progress, interrupt: DeferredInt
             read(name)
         record(0.0)
 
-        # ---- stepping
+        # ---- stepping, on prepared readers and writers (value references and buffers resolved once)
+        started = time.perf_counter()
+        position = {n: {v: i for i, v in enumerate(out_names[n])} for n in order}
+        values = {n: [outputs[n][v] for v in out_names[n]] for n in order}
+        plans = {}
+        for name in order:
+            sources = [(dst, src, position[src][src_var]) for dst, src, src_var in connected[name]]
+            held = [(var, value) for var, value in base[name].items() if var not in init_only[name]]
+            names = [d for d, _, _ in sources] + [v for v, _ in held]
+            plans[name] = (sources, held, names, instances[name].writer(names), instances[name].reader(out_names[name]))
+        active = modifiers.active
+        step_time = {name: [] for name in order}
+        clock = time.perf_counter
+
+        def set_inputs(name: str) -> None:
+            sources, held, names, write, _ = plans[name]
+            new = [values[src][i] for _, src, i in sources] + [value for _, value in held]
+            if active:
+                for j, var in enumerate(names):
+                    modifier = active.get((name, var))
+                    if modifier is not None:
+                        new[j] = modifier[1] if modifier[0] == "override" else new[j] + modifier[1]
+            write(new)
+
+        def step(name: str, t: float) -> None:
+            where["instance"] = name
+            t0 = clock()
+            instances[name].do_step(t, h)
+            step_time[name].append(clock() - t0)
+
         for n in range(n_steps):
             interrupt.check()
             t = n * h
@@ -226,25 +277,28 @@ def _run(system: System, coupling: str, on_log, progress, interrupt: DeferredInt
                 modifiers.apply(events[k])
                 k += 1
             if coupling == "jacobi":
-                values = {name: inputs_of(name) for name in order}
                 for name in order:
                     where["instance"] = name
-                    instances[name].set(values[name])
+                    set_inputs(name)
+                for name in order:
+                    step(name, t)
                 for name in order:
                     where["instance"] = name
-                    instances[name].do_step(t, h)
-                for name in order:
-                    read(name)
+                    values[name] = plans[name][4]()
             else:
                 for name in order:
                     where["instance"] = name
-                    instances[name].set(inputs_of(name))
-                    instances[name].do_step(t, h)
-                    read(name)
-            record((n + 1) * h)
+                    set_inputs(name)
+                    step(name, t)
+                    values[name] = plans[name][4]()
+            rows.append([(n + 1) * h] + [x for name in order for x in values[name]])
             if progress is not None:
                 progress(1)
-        return pd.DataFrame(rows, columns=columns)
+        loop_s = time.perf_counter() - started
+        df = pd.DataFrame(rows, columns=columns)
+        df.attrs["run"] = RunTiming(startup_s=started - begun, loop_s=loop_s, simulated_s=n_steps * h,
+                                    do_step_s={name: step_time[name] for name in order})
+        return df
     except FmuError as exc:
         if interrupt.requested:   # a second Ctrl-C inside an FMU callback: an interrupt, not a failure
             raise KeyboardInterrupt from None
