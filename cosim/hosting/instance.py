@@ -220,12 +220,15 @@ class FmuInstance:
         """A function that returns the current values of ``names``, in that order.
 
         Value references are resolved and the ctypes buffers allocated once; each call is one raw
-        ``fmi2Get<Type>`` per type (fmpy's ``getReal`` builds both arrays on every call, which
+        ``fmi2Get<Type>`` per type (Strings through fmpy's ``getString``) (fmpy's ``getReal`` builds both arrays on every call, which
         was most of the master's own time per step).
         """
         groups = self._groups(names)
         calls = []
         for kind, (refs, slots) in groups.items():
+            if kind == "String":
+                calls.append((kind, None, refs, 0, None, slots))
+                continue
             fn = self.slave._functions[f"fmi2Get{_API_TYPE[kind]}"]
             vr = (fmi2ValueReference * len(refs))(*refs)
             buf = (_CTYPE[kind] * len(refs))()
@@ -235,6 +238,11 @@ class FmuInstance:
 
         def read() -> list:
             for kind, fn, vr, n, buf, slots in calls:
+                if fn is None:
+                    strings = self._call("getString", self.slave.getString, vr)
+                    for slot, x in zip(slots, strings):
+                        out[slot] = x.decode() if isinstance(x, bytes) else x
+                    continue
                 status = fn(component, vr, n, buf)
                 if status > 1:
                     raise FmuError(f"{self.name}: fmi2Get{_API_TYPE[kind]} failed (status {_status(status)})"
