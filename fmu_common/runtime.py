@@ -31,7 +31,7 @@ import struct
 import sys
 from typing import Optional
 
-__all__ = ["guard_pythonfmu_exit", "pythonfmu_libraries", "release_pythonfmu_guard", "release_pythonfmu_guards",
+__all__ = ["guard_pythonfmu_exit", "guard_pythonfmu_exit_once", "pythonfmu_libraries", "release_pythonfmu_guard", "release_pythonfmu_guards",
            "script_rerun"]
 
 _FN = "finalizePythonInterpreter"
@@ -143,14 +143,20 @@ def pythonfmu_libraries(include_deleted: bool = False) -> list[str]:
 _REGISTERED: set[str] = set()   # binaries whose exit handler is registered in this process
 
 
-def guard_pythonfmu_exit(only_new: bool = False) -> int:
-    """Register the exit handler of every loaded pythonfmu binary (again: the latest registration
-    runs first at exit); return how many were registered. Never raises.
+def guard_pythonfmu_exit_once() -> int:
+    """:func:`guard_pythonfmu_exit` if no binary is guarded yet in this process, else nothing.
 
-    ``only_new``: only binaries not registered yet in this process. SafeSlave calls it so at every
-    instantiation (a host may free an instance without initialising it, and still has to exit
-    safely) and without it at the end of initialisation (after the law's extension libraries).
+    SafeSlave calls it at every instantiation: a host may free an instance without initialising it
+    and must still exit safely. Once one binary is guarded this costs nothing (reading the process's
+    maps at every instantiation left ~0.15 kB behind each time); the end of every initialisation
+    guards the binaries loaded since (:func:`guard_pythonfmu_exit`).
     """
+    return 0 if _REGISTERED else guard_pythonfmu_exit()
+
+
+def guard_pythonfmu_exit() -> int:
+    """Register the exit handler of every loaded pythonfmu binary (again: the latest registration
+    runs first at exit); return how many were registered. Never raises."""
     if not sys.platform.startswith("linux"):
         return 0
     try:
@@ -164,8 +170,6 @@ def guard_pythonfmu_exit(only_new: bool = False) -> int:
     libc.dladdr.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     count = 0
     for path in pythonfmu_libraries():
-        if only_new and path in _REGISTERED:
-            continue
         try:
             entry = _exit_handler(path, libc)
             if entry is not None and register(entry[0], None, entry[1]) == 0:

@@ -30,7 +30,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from .settings import setting_rows
-from .runtime import guard_pythonfmu_exit
+from .runtime import guard_pythonfmu_exit, guard_pythonfmu_exit_once
 from .units import base_unit_attributes
 
 _CAUSALITY = {
@@ -69,7 +69,7 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
         self._checked: Optional[tuple[str, ...]] = None
         self._real_outputs: tuple[str, ...] = ()
         # a host may free this instance before initialising it and must still exit safely
-        guard_pythonfmu_exit(only_new=True)
+        guard_pythonfmu_exit_once()
 
     # ----------------------------------------------------------------- declaration
     def declare(self, name: str, causality: str, start: Any, description: str, unit: str | None = None,
@@ -226,14 +226,24 @@ class SafeSlave(Fmi2Slave, metaclass=_SlaveMeta):
     def _input_refusal(self) -> Optional[str]:
         if self._checked is None:
             skip = self.unchecked_inputs()
-            self._checked = tuple((n, n in skip) for n, m in self._meta.items()
-                                  if m["causality"] == "input" and m["kind"] in ("Real", "Integer"))
+            checked = []
+            for n, m in self._meta.items():
+                if m["causality"] != "input" or m["kind"] not in ("Real", "Integer"):
+                    continue
+                lo = -math.inf if m["min"] is None or n in skip else m["min"]
+                hi = math.inf if m["max"] is None or n in skip else m["max"]
+                if m["limit"] is not None and n not in skip:
+                    lo, hi = max(lo, -m["limit"]), min(hi, m["limit"])
+                checked.append((n, n in skip, lo, hi))
+            self._checked = tuple(checked)
             self._real_outputs = tuple(n for n, m in self._meta.items() if m["causality"] == "output"
                                        and m["kind"] == "Real")
-        for name, finite_only in self._checked:
-            reason = self.refusal(name, finite_only)
-            if reason is not None:
-                return f"input {reason}"
+        # every doStep: one comparison per input (NaN fails it too); the reason is worded only on failure
+        for name, finite_only, lo, hi in self._checked:
+            if not lo <= getattr(self, name) <= hi or (finite_only and not math.isfinite(getattr(self, name))):
+                reason = self.refusal(name, finite_only)
+                if reason is not None:
+                    return f"input {reason}"
         return None
 
     def _first_nonfinite_output(self) -> Optional[str]:

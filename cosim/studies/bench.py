@@ -1,15 +1,22 @@
-"""Controller timing benchmark: ``python -m cosim.bench [--horizons 10,20,30] [--stop 5]``.
+"""The benchmark: ``python -m cosim.bench [--horizons 10,20,30] [--stop 5] [--quick]``.
 
-Runs the case1 setting (Tm = 50 N, psi_d = 0, disturbance eq. 38, rudder stuck at 15 deg at
-1.5 s, oracle fault information) in closed loop in-process (``cosim.studies.closed_loop``, the master's
-one-sample delay) for each horizon with
+Prints, from one run on this machine (with its load average, core count and Python):
 
-* FTMPC: our condensed QP (DAQP through CasADi's ``conic``), and
-* IPOPT: the same optimal control problem posed as a nonlinear program (``cosim.studies.ipopt_reference``),
+1. **The pythonfmu floor**: a do-nothing FMU with the plant's ports (``PlantFloor.fmu``,
+   :mod:`cosim.studies.floor_slave`, built here), stepped through fmpy as a master steps the
+   plant: set 4 inputs, doStep, get 10 outputs. Its cycle is the floor of this technology; its
+   doStep alone the floor of a doStep. ``AUVPlant.fmu`` is stepped the same way in alternating
+   blocks (:mod:`cosim.studies.plant_speed`), so the plant's ratio is of one run and one load.
+2. **Per-FMU doStep in the co-simulation**: case 1 (disturbance eq. 38, rudder stuck at 15 deg at
+   1.5 s, oracle fault information) through the master with each controller, the controllers at
+   the bench's largest horizon: median and p99 of every instance's doStep (plant, guidance,
+   controller), as multiples of the floor's doStep and of its cycle; the master's own time per step
+   (every get and set included) and the real-time factor of the stepping loop (start-up apart).
+3. **FTMPC against IPOPT** on the same optimal control problem, per horizon, in closed loop
+   in-process (:mod:`cosim.studies.closed_loop`, :mod:`cosim.studies.ipopt_reference`): median,
+   p99 and max wall time per iteration, the speed-up, and the largest heading difference.
 
-and prints per horizon the median, p99 and max wall time per iteration, the speed-up, and the
-largest heading difference between the two closed loops. Also BFTC's time per step.
-Timing is wall time on this machine; run it on an idle machine.
+Timing is wall time: run it on an idle machine and compare ratios within one run.
 """
 from __future__ import annotations
 
@@ -30,6 +37,7 @@ from fmu_plant.plant import AUVPlantModel, SinusoidalDisturbance
 EQ38 = SinusoidalDisturbance((0.5, 0.3, 0.5), (0.25 * math.pi, 0.2 * math.pi, 0.5 * math.pi), (0, math.pi / 2, 0))
 FAULT = StuckRudder(1.5, math.radians(15.0))
 T_M = 50.0
+CO_SIM_CONTROLLERS = ("ftmpc", "mpc", "mpc_all", "bftc")
 
 
 def closed_loop(law, stop: float):
@@ -41,53 +49,112 @@ def stats_ms(seconds) -> tuple[float, float, float]:
     return float(np.median(ms)), float(np.percentile(ms, 99)), float(np.max(ms))
 
 
-def bftc_law():
-    try:
-        from fmu_controller.bftc import BacksteppingFTC
-    except ImportError:
-        return None
-    try:
-        return BacksteppingFTC()
-    except TypeError:
-        return None
+# ---------------------------------------------------------------------- 1. the floor
+def floor_section(steps: int, rounds: int) -> tuple[list[str], float, float]:
+    """Lines, the floor's cycle median and doStep median [s]."""
+    from cosim.studies import plant_speed
+
+    times = plant_speed.measure(plant_speed.build_both(), steps=steps, rounds=rounds)
+    cycle, do_step = (float(np.median(times["floor"][:, k])) for k in (0, 1))
+    lines = [f"1. pythonfmu floor and the plant, {steps * rounds} steps each in {rounds} alternating blocks "
+             f"(set 4 inputs, doStep, get 10 outputs; 10 ms step)",
+             f"   {'FMU':<9} {'cycle median':>12} {'p99':>8} {'x floor':>8} | {'doStep median':>13} {'p99':>8} {'x floor':>8}"]
+    for name, t in times.items():
+        c, d = t[:, 0] * 1e3, t[:, 1] * 1e3
+        lines.append(f"   {name:<9} {np.median(c):>9.4f} ms {np.percentile(c, 99):>8.4f} {np.median(c) / cycle / 1e3:>7.2f}x |"
+                     f" {np.median(d):>10.4f} ms {np.percentile(d, 99):>8.4f} {np.median(d) / do_step / 1e3:>7.2f}x")
+    return lines, cycle, do_step
+
+
+# ---------------------------------------------------------------------- 2. the co-simulation
+def co_simulation_section(horizon: int, floor_cycle: float, floor_do_step: float,
+                          controllers=CO_SIM_CONTROLLERS) -> list[str]:
+    from cosim.config.case import load_case
+    from cosim.engine.loop import run_system
+    from cosim.engine.system import build_system
+    from cosim.fmus.builder import FMUS, ensure_built
+
+    case = load_case("case1")
+    chosen = [c for c in controllers if c in case.controllers]
+    ensure_built([n for n in case.fmu_names(chosen) if n in FMUS])
+    lines = [f"2. case 1 through the master (Jacobi, {case.stop_time:g} s in steps of {case.step:g} s, "
+             f"fault_info = oracle, controllers at N = {horizon}): doStep per instance",
+             f"   {'run':<8} {'instance':<10} {'median':>9} {'p99':>8} {'x floor doStep':>14} {'x floor cycle':>13}"]
+    summary = []
+    for c in chosen:
+        overrides = {"fault_info": "oracle"}
+        if case.controllers[c].fmu == "FTMPC":
+            overrides["horizon"] = horizon
+        system = build_system(case, c, overrides)
+        timing = run_system(system).attrs["run"]
+        for name, t in timing.do_step_s.items():
+            ms = np.asarray(t) * 1e3
+            med = float(np.median(ms))
+            lines.append(f"   {c:<8} {name:<10} {med:>6.4f} ms {np.percentile(ms, 99):>8.4f} "
+                         f"{med / floor_do_step / 1e3:>13.1f}x {med / floor_cycle / 1e3:>12.1f}x")
+        n = len(next(iter(timing.do_step_s.values())))
+        summary.append(f"   {c:<8} real-time factor {timing.real_time_factor:6.1f} (loop {timing.loop_s:.3f} s, "
+                       f"start-up {timing.startup_s:.3f} s), master's own time {timing.master_s / n * 1e3:.4f} ms a step")
+    return lines + summary
+
+
+# ---------------------------------------------------------------------- 3. FTMPC vs IPOPT
+def ipopt_section(horizons, stop: float, solver: str, moves: int, relin_tol) -> list[str]:
+    lines = [f"3. FTMPC ({solver}, moves {moves}) against IPOPT on the same OCP, in-process closed loop "
+             f"{stop:g} s ({int(round(stop / 0.01))} iterations per run)",
+             f"   {'N':>3} | {'FTMPC median':>12} {'p99':>7} {'max':>7} | {'IPOPT median':>12} {'p99':>7} {'max':>7} |"
+             f" {'speed-up':>8} | {'max |dpsi| deg':>14}"]
+    for N in horizons:
+        tol = MPCSettings.relin_tol if relin_tol is None else tuple(relin_tol * t for t in MPCSettings.relin_tol)
+        settings = MPCSettings(horizon=N, T_m=T_M, solver=solver, moves=moves, relin_tol=tol)
+        qp = closed_loop(TubeMPC(settings), stop)
+        nlp = closed_loop(IpoptTubeMPC(settings), stop)
+        q, n = stats_ms(qp["solve_time"]), stats_ms(nlp["solve_time"])
+        dpsi = float(np.max(np.abs(np.degrees(qp["psi"] - nlp["psi"]))))
+        lines.append(f"   {N:>3} | {q[0]:>9.3f} ms {q[1]:>7.3f} {q[2]:>7.3f} | {n[0]:>9.3f} ms {n[1]:>7.3f} "
+                     f"{n[2]:>7.3f} | {n[0] / q[0]:>7.1f}x | {dpsi:>14.2e}")
+    from fmu_controller.bftc import BacksteppingFTC
+    m = stats_ms(closed_loop(BacksteppingFTC(), stop)["solve_time"])
+    lines.append(f"   BFTC: median {m[0]:.4f} ms, p99 {m[1]:.4f} ms, max {m[2]:.4f} ms per step")
+    return lines
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m cosim.bench",
+                                     description="Benchmark: the pythonfmu floor, per-FMU doStep in the co-simulation, "
+                                                 "FTMPC against IPOPT.")
     parser.add_argument("--horizons", default="10,20,30", help="comma-separated prediction horizons N")
-    parser.add_argument("--stop", type=float, default=5.0, help="closed-loop length in seconds (default 5)")
+    parser.add_argument("--stop", type=float, default=5.0, help="in-process closed-loop length in seconds (default 5)")
     parser.add_argument("--solver", default=MPCSettings.solver, choices=["daqp", "qpoases", "osqp"],
                         help="QP solver of the FTMPC (default %(default)s)")
     parser.add_argument("--moves", type=int, default=MPCSettings.moves,
                         help="free input moves over the horizon (default %(default)s; = N for no blocking)")
     parser.add_argument("--relin-tol", type=float, default=None,
                         help="scale of the re-linearisation tolerances (0: re-linearise every sample)")
+    parser.add_argument("--quick", action="store_true", help="fewer floor steps and only FTMPC in the co-simulation")
+    parser.add_argument("--only", choices=("floor", "cosim", "ipopt"), action="append",
+                        help="run only these sections (repeatable)")
     args = parser.parse_args(argv)
     try:
         horizons = [int(h) for h in args.horizons.split(",")]
+        if not horizons or min(horizons) < 1:
+            raise ValueError
     except ValueError:
-        print(f"error: --horizons must be integers like 10,20,30, got {args.horizons!r}", file=sys.stderr)
+        print(f"error: --horizons must be integers >= 1 like 10,20,30, got {args.horizons!r}", file=sys.stderr)
         return 2
-    print(f"FTMPC solver {args.solver}, moves {args.moves}, relin-tol scale "
-          f"{1.0 if args.relin_tol is None else args.relin_tol:g}; machine: {platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}, "
-          f"{args.stop:g} s closed loop at T = 0.01 s ({int(round(args.stop / 0.01))} iterations per run)")
-    print(f"{'N':>3} | {'FTMPC median':>12} {'p99':>7} {'max':>7} | {'IPOPT median':>12} {'p99':>7} {'max':>7} |"
-          f" {'speed-up':>8} | {'max |dpsi| deg':>14}")
-    for N in horizons:
-        tol = MPCSettings.relin_tol if args.relin_tol is None else tuple(args.relin_tol * t for t in MPCSettings.relin_tol)
-        settings = MPCSettings(horizon=N, T_m=T_M, solver=args.solver, moves=args.moves, relin_tol=tol)
-        qp = closed_loop(TubeMPC(settings), args.stop)
-        nlp = closed_loop(IpoptTubeMPC(settings), args.stop)
-        q, n = stats_ms(qp["solve_time"]), stats_ms(nlp["solve_time"])
-        dpsi = float(np.max(np.abs(np.degrees(qp["psi"] - nlp["psi"]))))
-        print(f"{N:>3} | {q[0]:>9.3f} ms {q[1]:>7.3f} {q[2]:>7.3f} | {n[0]:>9.3f} ms {n[1]:>7.3f} {n[2]:>7.3f} |"
-              f" {n[0] / q[0]:>7.1f}x | {dpsi:>14.2e}")
-    law = bftc_law()
-    if law is not None:
-        b = closed_loop(law, args.stop)
-        m = stats_ms(b["solve_time"])
-        print(f"BFTC: median {m[0]:.4f} ms, p99 {m[1]:.4f} ms, max {m[2]:.4f} ms per step")
+    sections = set(args.only or ("floor", "cosim", "ipopt"))
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"load average {os.getloadavg()[0]:.2f} at the start")
+    floor_cycle = floor_do_step = float("nan")
+    if sections & {"floor", "cosim"}:
+        lines, floor_cycle, floor_do_step = floor_section(1000 if args.quick else 2000, 3 if args.quick else 5)
+        print("\n".join(lines))
+    if "cosim" in sections:
+        controllers = ("ftmpc",) if args.quick else CO_SIM_CONTROLLERS
+        print("\n".join(co_simulation_section(max(horizons), floor_cycle, floor_do_step, controllers)))
+    if "ipopt" in sections:
+        print("\n".join(ipopt_section(horizons, args.stop, args.solver, args.moves, args.relin_tol)))
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
     return 0
 
 

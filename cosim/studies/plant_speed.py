@@ -1,7 +1,7 @@
 """How close AUVPlant.fmu is to pythonfmu's cost floor: ``python -m cosim.studies.plant_speed``.
 
 Builds ``PlantFloor.fmu`` (:mod:`cosim.studies.floor_slave`, a do-nothing slave with the plant's
-ports) and ``AUVPlant.fmu`` (through :func:`cosim.build.ensure_built`), loads both into this
+ports) and ``AUVPlant.fmu`` (through :func:`cosim.fmus.builder.ensure_built`), loads both into this
 process through fmpy's ``FMU2Slave`` and times, per communication step, what a master does:
 set the 4 actuator commands, ``doStep``, get the 10 outputs. The two are stepped in alternating
 blocks so that both see the same machine load. Prints median and p99 per step of each, their
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.build import BUILD_DIR, ensure_built
+from cosim.fmus.builder import BUILD_DIR, ensure_built
 
 FLOOR_SCRIPT = Path(__file__).resolve().parent / "floor_slave.py"
 FLOOR_FMU = BUILD_DIR / "PlantFloor.fmu"
@@ -71,18 +71,21 @@ class _Stepper:
         self.h, self.k = h, 0
 
     def run(self, steps: int) -> np.ndarray:
-        """Time ``steps`` steps; return the per-step times [s]."""
+        """Time ``steps`` steps; return the per-step times [s], shape (steps, 2): the whole
+        set/doStep/get cycle and the doStep alone."""
         s, vr_in, vr_out, h = self.slave, self.vr_in, self.vr_out, self.h
-        out = np.empty(steps)
+        out = np.empty((steps, 2))
         clock = time.perf_counter
         for i in range(steps):
             t = self.k * h
             Theta = [10.0 * math.sin(0.5 * t), -10.0 * math.sin(0.5 * t), 60.0, 0.2 * math.sin(0.3 * t)]
             t0 = clock()
             s.setReal(vr_in, Theta)
+            t1 = clock()
             s.doStep(t, h)
+            t2 = clock()
             s.getReal(vr_out)
-            out[i] = clock() - t0
+            out[i] = clock() - t0, t2 - t1
             self.k += 1
         return out
 
@@ -93,7 +96,8 @@ class _Stepper:
 
 def measure(paths: dict[str, Path], h: float = 0.01, steps: int = 2000, rounds: int = 5,
             warmup: int = 200) -> dict[str, np.ndarray]:
-    """Per-step times [s] of each FMU in ``paths``, stepped in ``rounds`` alternating blocks."""
+    """Per-step times [s] of each FMU in ``paths``, stepped in ``rounds`` alternating blocks:
+    shape (steps * rounds, 2), columns the set/doStep/get cycle and the doStep alone."""
     steppers = {name: _Stepper(path, name, h, EQ38) for name, path in paths.items()}
     try:
         for st in steppers.values():
@@ -110,10 +114,11 @@ def measure(paths: dict[str, Path], h: float = 0.01, steps: int = 2000, rounds: 
 
 def report(times: dict[str, np.ndarray], h: float) -> str:
     """Median and p99 per step [ms] of each FMU, as multiples of the floor, with the load average."""
-    floor = float(np.median(times["floor"]))
+    floor = float(np.median(times["floor"][:, 0]))
     lines = [f"per {h * 1e3:g} ms step (set {len(INPUTS)} inputs, doStep, get {len(OUTPUTS)} outputs), "
              f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"]
     for name, t in times.items():
+        t = t[:, 0]
         med, p99 = float(np.median(t)), float(np.percentile(t, 99))
         lines.append(f"  {name:6s} median {med * 1e3:8.4f} ms  p99 {p99 * 1e3:8.4f} ms  "
                      f"median / floor {med / floor:6.2f}x  ({t.size} steps)")
