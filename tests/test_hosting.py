@@ -287,7 +287,7 @@ def test_hosting_doc_embeds_the_current_port_tables(fmus):
     from cosim.interop import ports
     doc = ROOT / "docs" / "hosting.md"
     assert ports.embedded(doc) == ports.ports_markdown(fmus), \
-        "docs/hosting.md is out of date: run python -m cosim.ports --update docs/hosting.md"
+        "docs/hosting.md is out of date: run python -m cosim.interop.ports --update docs/hosting.md"
 
 
 # ------------------------------------------------------------------ the crash at exit (docs/hosting.md)

@@ -1,4 +1,4 @@
-"""SSP packages and OSP scenario files generated from the case files: ``python -m cosim.ssp [CASE ...]``.
+"""SSP packages and OSP scenario files generated from the case files: ``python -m cosim.interop.ssp [CASE ...]``.
 
 From the same case file the master reads (:mod:`cosim.config.case`), for each of its controllers:
 
@@ -397,7 +397,7 @@ def validate_ssd(ssp: Path | str) -> list[str]:
 
 # ------------------------------------------------------------------ command line
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.ssp", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m cosim.interop.ssp", description=__doc__.splitlines()[0])
     parser.add_argument("cases", nargs="*", help="case names or .toml paths (default: every case in cosim/cases)")
     parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output directory (default: build/)")
     parser.add_argument("--controllers", metavar="A,B", help="only these controllers (with one case)")
