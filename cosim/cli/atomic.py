@@ -1,4 +1,4 @@
-"""Write a results directory atomically: everything goes into a hidden temporary sibling first."""
+"""Write a file or a results directory atomically: everything goes into a hidden temporary sibling first."""
 from __future__ import annotations
 
 import os
@@ -6,9 +6,9 @@ import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
-__all__ = ["atomic_directory"]
+__all__ = ["atomic_directory", "atomic_write"]
 
 
 @contextmanager
@@ -41,3 +41,21 @@ def atomic_directory(target: Path | str) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def atomic_write(target: Path | str, write: Callable[[Path], None], mode: int = 0o644) -> None:
+    """Call ``write(tmp)`` on a hidden temporary sibling of ``target``, then move it into place.
+
+    On an exception (or Ctrl-C) the temporary file is removed and ``target`` is left as it was.
+    """
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, mode)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -197,7 +197,6 @@ def write_crosscheck(out: Path | str, names: Optional[Sequence[str]] = None, *, 
     return {model: its folder}. The FMUs must be built (``cosim.fmus.builder.ensure_built``)."""
     from fmpy import read_model_description
 
-    from cosim.config.case import resolve_fmu
 
     names = list(SOURCES) if names is None else list(names)
     unknown = [n for n in names if n not in SOURCES]

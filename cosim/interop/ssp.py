@@ -41,15 +41,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 from xml.etree import ElementTree as ET
 
+from cosim.cli.atomic import atomic_write
 from cosim.config.case import CASES_DIR, Case, load_case
 from cosim.config.errors import CaseError, ScenarioError
 from cosim.config.scenario import apply_step
@@ -262,19 +261,6 @@ def _same_zip(target: Path, entries: Mapping[str, bytes | Path]) -> bool:
     return True
 
 
-def _atomic_write(target: Path, write) -> None:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _write_zip(target: Path, entries: Mapping[str, bytes | Path]) -> bool:
     """Write the zip unless ``target`` already holds exactly ``entries``; True if written."""
     if _same_zip(target, entries):
@@ -288,14 +274,14 @@ def _write_zip(target: Path, entries: Mapping[str, bytes | Path]) -> bool:
                 else:
                     zf.writestr(name, content, compress_type=zipfile.ZIP_DEFLATED)
 
-    _atomic_write(target, write)
+    atomic_write(target, write)
     return True
 
 
 def _write_bytes(target: Path, data: bytes) -> bool:
     if target.exists() and target.read_bytes() == data:
         return False
-    _atomic_write(target, lambda tmp: tmp.write_bytes(data))
+    atomic_write(target, lambda tmp: tmp.write_bytes(data))
     return True
 
 

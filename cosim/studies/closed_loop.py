@@ -6,12 +6,13 @@ the solver timing) and by fast tests; the FMU tests and the master exercise the 
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+
+from auv_model.model import ssa
 import pandas as pd
 
 from fmu_controller.signals import FaultInfo, Measurement
@@ -79,5 +80,4 @@ def run(supervisor: Supervisor, plant: AUVPlantModel, stop_time: float, T_m: flo
 
 def heading_error_deg(df: pd.DataFrame) -> np.ndarray:
     """ssa(psi - psi_ref) in degrees."""
-    e = (df["psi"].to_numpy() - df["psi_ref"].to_numpy() + math.pi) % (2 * math.pi) - math.pi
-    return np.degrees(e)
+    return np.degrees(ssa(df["psi"].to_numpy() - df["psi_ref"].to_numpy()))

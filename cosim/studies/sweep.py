@@ -76,6 +76,7 @@ from typing import Any, Iterable, Literal, Mapping, Optional, Sequence, Union
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, StrictFloat
 
 from cosim import COSIM_DIR
+from cosim.cli.atomic import atomic_write
 from auv_model.parameters import TABLE1
 from cosim.config.case import CONTROLLER_INSTANCE, COUPLINGS, Case, ControllerConfig, load_case, read_toml
 from cosim.config.schema import check, problems_text
@@ -690,9 +691,8 @@ class SweepResult:
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1, allow_nan=False, default=str) + "\n")
-    os.replace(tmp, path)
+    text = json.dumps(data, indent=1, allow_nan=False, default=str) + "\n"
+    atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
 def _clean(value):
@@ -708,9 +708,7 @@ def _store(out_dir: Path, record: dict[str, Any]) -> dict[str, Any]:
     trace = record.pop("trace", None)
     if trace is not None:
         (out_dir / "traces").mkdir(parents=True, exist_ok=True)
-        tmp = out_dir / "traces" / f".{record['key']}.csv.tmp"
-        trace.to_csv(tmp, index=False)
-        os.replace(tmp, out_dir / "traces" / f"{record['key']}.csv")
+        atomic_write(out_dir / "traces" / f"{record['key']}.csv", lambda tmp: trace.to_csv(tmp, index=False))
         record["trace"] = f"traces/{record['key']}.csv"
     record = _clean(record)
     _write_json(out_dir / "runs" / f"{record['key']}.json", record)
@@ -758,14 +756,12 @@ def write_table(df, out_dir: Path) -> Path:
     """results.parquet (with pyarrow) or results.csv, written atomically."""
     try:
         import pyarrow  # noqa: F401
-        path = out_dir / "results.parquet"
-        tmp = out_dir / ".results.parquet.tmp"
-        df.to_parquet(tmp, index=False)
     except ImportError:
         path = out_dir / "results.csv"
-        tmp = out_dir / ".results.csv.tmp"
-        df.to_csv(tmp, index=False)
-    os.replace(tmp, path)
+        atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
+    else:
+        path = out_dir / "results.parquet"
+        atomic_write(path, lambda tmp: df.to_parquet(tmp, index=False))
     return path
 
 
