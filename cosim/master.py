@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Optional, Sequence
 
 from cosim.cli.options import (
     CommandError,
@@ -22,7 +21,7 @@ from cosim.cli.options import (
     add_run_arguments,
     build_fmus,
     fail,
-    interruptible,
+    command,
     select_run,
 )
 from cosim.cli.results import write_runs
@@ -55,14 +54,9 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-@interruptible
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Command-line entry point; returns the exit status."""
-    parser = _parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
-        return int(exc.code or 0)
+@command(_parser)
+def main(args) -> int:
+    """Command-line entry point (``main(argv=None)``); returns the exit status."""
 
     # ---- the case (form), the controllers, the options (exit 2), then the FMUs (exit 1)
     try:

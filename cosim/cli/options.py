@@ -10,14 +10,14 @@ import functools
 import os
 import sys
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 from cosim.config.case import load_case
 from cosim.config.errors import ConfigError
 from cosim.hosting.instance import LogMessage
 
 __all__ = ["add_run_arguments", "CommandError", "select_run", "check_out_dir", "build_fmus", "Console", "fail",
-           "interruptible"]
+           "command"]
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, out_help: str, fault_info_help: str) -> None:
@@ -113,20 +113,31 @@ class Console:
 
 
 def fail(code: int, message: str) -> int:
-    print(f"error: {' '.join(message.split())}", file=sys.stderr)
+    """Print ``error: message`` (a file's several problems stay one per line) and return ``code``."""
+    lines = [" ".join(line.split()) for line in str(message).splitlines() if line.strip()] or [""]
+    print("error: " + "\n  ".join(lines), file=sys.stderr)
     return code
 
 
-def interruptible(main: Callable[..., int]) -> Callable[..., int]:
-    """Decorate a command's ``main``: Ctrl-C anywhere in it returns 130 with one line.
+def command(make_parser: Callable[[], argparse.ArgumentParser],
+            interrupted: str = "interrupted; no results written") -> Callable:
+    """Make ``main(argv=None) -> exit status`` from ``body(args) -> exit status``.
 
-    The results writer (:func:`cosim.cli.results.write_runs`) reports an interrupted run itself;
-    this catches the interrupts before and after it (loading, building, checking FMUs).
+    The arguments are parsed with ``make_parser()`` (``--help`` returns 0 and a usage error 2
+    instead of raising SystemExit), and Ctrl-C anywhere in the body returns 130 with the one line
+    ``interrupted`` (the results writer, :func:`cosim.cli.results.write_runs`, reports an
+    interrupted run itself; this catches the interrupts before and after it).
     """
-    @functools.wraps(main)
-    def wrapper(*args, **kwargs) -> int:
-        try:
-            return main(*args, **kwargs)
-        except KeyboardInterrupt:
-            return fail(130, "interrupted; no results written")
-    return wrapper
+    def decorate(body: Callable[[argparse.Namespace], int]) -> Callable[..., int]:
+        @functools.wraps(body)
+        def main(argv: Optional[Sequence[str]] = None) -> int:
+            try:
+                args = make_parser().parse_args(argv)
+            except SystemExit as exc:   # argparse: --help (0) or a usage error (2)
+                return int(exc.code or 0)
+            try:
+                return body(args)
+            except KeyboardInterrupt:
+                return fail(130, interrupted)
+        return main
+    return decorate

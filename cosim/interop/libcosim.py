@@ -33,14 +33,14 @@ import sys
 import tempfile
 from ctypes import POINTER, c_char_p, c_double, c_int, c_int64, c_size_t, c_uint32
 from pathlib import Path
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Optional
 
 from cosim.cli.options import (
     CommandError,
     add_run_arguments,
     build_fmus,
     fail,
-    interruptible,
+    command,
     select_run,
 )
 from cosim.config.case import CASES_DIR
@@ -274,14 +274,9 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-@interruptible
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Command-line entry point; returns the exit status."""
-    parser = _parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
+@command(_parser)
+def main(args) -> int:
+    """Command-line entry point (``main(argv=None)``); returns the exit status."""
     try:
         case, chosen, out_dir, overrides = select_run(args, lambda case: Path("results") / f"{case.name}-libcosim")
         if case.coupling != "jacobi":

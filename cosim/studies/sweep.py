@@ -71,12 +71,13 @@ import time
 import traceback
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Literal, Mapping, Optional, Sequence, Union
+from typing import Any, Iterable, Literal, Mapping, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, StrictFloat
 
 from cosim import COSIM_DIR
 from cosim.cli.atomic import atomic_write
+from cosim.cli.options import CommandError, check_out_dir, command, fail
 from auv_model.parameters import TABLE1
 from cosim.config.case import CONTROLLER_INSTANCE, COUPLINGS, Case, ControllerConfig, load_case, read_toml
 from cosim.config.schema import check, problems_text
@@ -964,31 +965,22 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = _parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
+@command(_parser, interrupted="interrupted; finished runs are stored, rerun the same command to resume")
+def main(args) -> int:
+    """Command-line entry point (``main(argv=None)``); returns the exit status."""
     try:
         spec = load_spec(args.spec)
         runs = expand(spec)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if args.workers is not None and args.workers < 1:
-        print("error: --workers must be >= 1", file=sys.stderr)
-        return 2
-    if not args.worker_timeout > 0 or not args.stall_timeout >= 0:
-        print("error: --worker-timeout must be > 0 s and --stall-timeout >= 0 s (0: no limit)", file=sys.stderr)
-        return 2
-    out_dir = args.out if args.out is not None else Path("results") / "sweeps" / spec.name
-    from cosim.cli.options import CommandError, check_out_dir
-    try:
+        if args.workers is not None and args.workers < 1:
+            raise CommandError(2, "--workers must be >= 1")
+        if not args.worker_timeout > 0 or not args.stall_timeout >= 0:
+            raise CommandError(2, "--worker-timeout must be > 0 s and --stall-timeout >= 0 s (0: no limit)")
+        out_dir = args.out if args.out is not None else Path("results") / "sweeps" / spec.name
         check_out_dir(out_dir)
+    except ConfigError as exc:
+        return fail(2, str(exc))
     except CommandError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return exc.code
+        return fail(exc.code, str(exc))
     if args.dry_run:
         for r in runs:
             rec = _load_record(out_dir, r["key"])
@@ -1003,11 +995,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                            runs=runs, worker_timeout=args.worker_timeout,
                            stall_timeout=args.stall_timeout or None)
     except ClusterError as exc:
-        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 3
-    except KeyboardInterrupt:
-        print("interrupted; finished runs are stored, rerun the same command to resume", file=sys.stderr)
-        return 130
+        return fail(3, str(exc))
     if not args.quiet:
         print(summary_text(result))
     return 1 if result.failed else 0
