@@ -10,14 +10,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Optional, Sequence
 
-from cosim.cli.options import CommandError, check_out_dir, fail, interruptible
+from cosim.cli.options import CommandError, check_out_dir, command, fail
 from cosim.interop.crosscheck import SOURCES, write_crosscheck
 
 
-@interruptible
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m cosim.crosscheck",
         description="Write FMI Cross-Check input, reference and options files for the project's FMUs.",
@@ -26,10 +24,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("results") / "crosscheck", metavar="DIR",
                         help="output directory (default results/crosscheck); replaced atomically on success")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
+    return parser
+
+
+@command(_parser, interrupted="interrupted; nothing written")
+def main(args) -> int:
+    """Command-line entry point (``main(argv=None)``); returns the exit status."""
     unknown = [n for n in args.names if n not in SOURCES]
     if unknown:
         return fail(2, f"unknown FMU(s) {unknown}; choose from {', '.join(SOURCES)}")
