@@ -1,6 +1,7 @@
 """The command line under Ctrl-C and bad options: one line, a documented exit status, results left as they were."""
 import importlib.util
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -17,6 +18,14 @@ from cosim.studies.sweep import main as sweep_main
 
 ROOT = Path(__file__).resolve().parent.parent
 HAVE_LIBCOSIM = importlib.util.find_spec("libcosimpy") is not None
+
+
+def long_case(folder: Path) -> Path:
+    """Case 3 run for 600 s: long enough to be interrupted however fast the FMUs are."""
+    text = (ROOT / "cosim" / "cases" / "case3.toml").read_text()
+    path = folder / "case3_long.toml"
+    path.write_text(re.sub(r"(?m)^stop_time = .*$", "stop_time = 600.0", text, count=1))
+    return path
 
 
 def previous_results(out: Path) -> dict[str, bytes]:
@@ -52,13 +61,13 @@ def test_ctrl_c_during_a_master_run_exits_130_in_one_line_and_keeps_the_previous
     out = tmp_path / "case3"
     before = previous_results(out)
     code, stdout, stderr = interrupt_while_stepping(
-        [sys.executable, "-m", "cosim.master", "case3", "--controllers", "mpc", "--no-plots", "--quiet",
-         "--out", str(out)], out)
+        [sys.executable, "-m", "cosim.master", str(long_case(tmp_path)), "--controllers", "mpc", "--no-plots",
+         "--quiet", "--out", str(out)], out, settle_s=0.5)
     assert code == 130, stderr
     assert stderr.strip().splitlines() == [f"error: interrupted; no results written ({out} left as it was)"]
     assert "FATAL" not in stderr and "Traceback" not in stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
-    assert [p.name for p in tmp_path.iterdir()] == ["case3"]          # no temporary folder left behind
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["case3", "case3_long.toml"]   # no temporary folder left
 
 
 @pytest.mark.skipif(not HAVE_LIBCOSIM, reason="libcosimpy is not installed")
@@ -66,12 +75,12 @@ def test_ctrl_c_during_a_libcosim_run_exits_130_in_one_line_and_keeps_the_previo
     out = tmp_path / "case3"
     before = previous_results(out)
     code, stdout, stderr = interrupt_while_stepping(
-        [sys.executable, "-m", "cosim.libcosim", "case3", "--controllers", "mpc", "--no-plots", "--quiet",
-         "--out", str(out)], out)
+        [sys.executable, "-m", "cosim.libcosim", str(long_case(tmp_path)), "--controllers", "mpc", "--no-plots",
+         "--quiet", "--out", str(out)], out, settle_s=0.5)
     assert code == 130, stderr
     assert stderr.strip().splitlines() == [f"error: interrupted; no results written ({out} left as it was)"]
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
-    assert [p.name for p in tmp_path.iterdir()] == ["case3"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["case3", "case3_long.toml"]
 
 
 def test_ctrl_c_inside_an_fmu_step_is_an_interrupt_of_the_loop_not_an_fmu_failure(plant_fmu):
