@@ -18,7 +18,7 @@ from pathlib import Path
 from cosim.cli.options import (
     CommandError,
     Console,
-    add_run_arguments,
+    run_parser,
     build_fmus,
     fail,
     command,
@@ -34,23 +34,19 @@ __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m cosim.master",
-        description="Run a case of the paper's simulation study (section 4) through the FMUs and write "
-                    "CSVs, summary.json and figures.",
-        epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run, "
-               "130 interrupted (Ctrl-C; the previous results are left as they were).")
-    add_run_arguments(parser, out_help="output directory (default: results/<case>/ under the current directory); "
-                                       "replaced atomically when the run succeeds",
-                      fault_info_help="override the controllers' fault_info parameter: 'oracle' (the controller is "
-                                      "told the fault through its fault_rudder_* inputs) or 'detect' (its own detector)")
+    parser = run_parser(
+        "python -m cosim.master",
+        "Run a case of the paper's simulation study (section 4) through the FMUs and write CSVs, summary.json "
+        "and figures.",
+        out_help="output directory (default: results/<case>/ under the current directory); replaced atomically "
+                 "when the run succeeds",
+        fault_info_help="override the controllers' fault_info parameter: 'oracle' (the controller is told the "
+                        "fault through its fault_* inputs) or 'detect' (its own detector)",
+        quiet_help="no progress bar, no table, no FMU warnings (FMU errors and the final error are still shown)")
     parser.add_argument("--coupling", choices=COUPLINGS,
                         help="co-simulation coupling (default: the case's, else jacobi): 'jacobi' steps all FMUs "
                              "on the outputs at t; 'gauss-seidel' steps them in the case's order on the "
                              "freshest outputs")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress bar, no table, no FMU warnings (FMU errors and the final error are "
-                             "still shown)")
     return parser
 
 

@@ -16,8 +16,22 @@ from cosim.config.case import load_case
 from cosim.config.errors import ConfigError
 from cosim.hosting.instance import LogMessage
 
-__all__ = ["add_run_arguments", "CommandError", "select_run", "check_out_dir", "build_fmus", "Console", "fail",
+__all__ = ["run_parser", "add_run_arguments", "CommandError", "select_run", "check_out_dir", "build_fmus", "Console", "fail",
            "command"]
+
+
+RUN_EXIT_STATUS = ("Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run, "
+                   "130 interrupted (Ctrl-C; the previous results are left as they were).")
+
+
+def run_parser(prog: str, description: str, out_help: str, fault_info_help: str,
+               quiet_help: str) -> argparse.ArgumentParser:
+    """The parser of a case runner (``python -m cosim.master``, ``python -m cosim.libcosim``): the
+    shared options of :func:`add_run_arguments` and ``--quiet``; the runner adds its own."""
+    parser = argparse.ArgumentParser(prog=prog, description=description, epilog=RUN_EXIT_STATUS)
+    add_run_arguments(parser, out_help=out_help, fault_info_help=fault_info_help)
+    parser.add_argument("--quiet", action="store_true", help=quiet_help)
+    return parser
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, out_help: str, fault_info_help: str) -> None:

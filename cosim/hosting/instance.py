@@ -223,16 +223,7 @@ class FmuInstance:
         ``fmi2Get<Type>`` per type (Strings through fmpy's ``getString``) (fmpy's ``getReal`` builds both arrays on every call, which
         was most of the master's own time per step).
         """
-        groups = self._groups(names)
-        calls = []
-        for kind, (refs, slots) in groups.items():
-            if kind == "String":
-                calls.append((kind, None, refs, 0, None, slots))
-                continue
-            fn = self.slave._functions[f"fmi2Get{_API_TYPE[kind]}"]
-            vr = (fmi2ValueReference * len(refs))(*refs)
-            buf = (_CTYPE[kind] * len(refs))()
-            calls.append((kind, fn, vr, len(refs), buf, slots))
+        calls = self._prepared(names, "Get")
         out: list = [None] * len(names)
         component = self.slave.component
 
@@ -262,15 +253,7 @@ class FmuInstance:
 
         Strings are set through fmpy's ``setString`` (they are not on the master's hot path).
         """
-        groups = self._groups(names)
-        calls = []
-        for kind, (refs, slots) in groups.items():
-            if kind == "String":
-                calls.append((kind, None, refs, 0, None, slots))
-                continue
-            fn = self.slave._functions[f"fmi2Set{_API_TYPE[kind]}"]
-            vr = (fmi2ValueReference * len(refs))(*refs)
-            calls.append((kind, fn, vr, len(refs), (_CTYPE[kind] * len(refs))(), slots))
+        calls = self._prepared(names, "Set")
         component = self.slave.component
 
         def write(values: Sequence[Any]) -> None:
@@ -287,16 +270,24 @@ class FmuInstance:
 
         return write
 
-    def _groups(self, names: Sequence[str]) -> dict[str, tuple[list[int], list[int]]]:
-        """{FMI type: (value references, positions in ``names``)}."""
+    def _prepared(self, names: Sequence[str], direction: str) -> list[tuple]:
+        """Per FMI type of ``names``: (type, raw fmi2<direction><Type> function, value reference array,
+        count, value buffer, positions in ``names``); Strings with no function (fmpy's path), their
+        value references as a list."""
         groups: dict[str, tuple[list[int], list[int]]] = {}
         for slot, name in enumerate(names):
             v = self.variable(name)
-            kind = "Integer" if v.type == "Enumeration" else v.type
-            refs, slots = groups.setdefault(kind, ([], []))
+            refs, slots = groups.setdefault("Integer" if v.type == "Enumeration" else v.type, ([], []))
             refs.append(v.valueReference)
             slots.append(slot)
-        return groups
+        calls = []
+        for kind, (refs, slots) in groups.items():
+            if kind == "String":
+                calls.append((kind, None, refs, 0, None, slots))
+            else:
+                calls.append((kind, self.slave._functions[f"fmi2{direction}{_API_TYPE[kind]}"],
+                              (fmi2ValueReference * len(refs))(*refs), len(refs), (_CTYPE[kind] * len(refs))(), slots))
+        return calls
 
     # ------------------------------------------------------------------ life cycle
     def initialize(self, start_time: float = 0.0, stop_time: Optional[float] = None,

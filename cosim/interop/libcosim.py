@@ -37,7 +37,7 @@ from typing import Any, Callable, Optional
 
 from cosim.cli.options import (
     CommandError,
-    add_run_arguments,
+    run_parser,
     build_fmus,
     fail,
     command,
@@ -89,33 +89,20 @@ def _last_error() -> str:
         return "(no message from libcosim)"
 
 
-def _real_samples(observer, slave: int, ref: int, count: int) -> tuple[list[int], list[float]]:
-    """(step numbers, values) of one Real variable from step 0, ``count`` samples.
+def _samples(kind: str, observer, slave: int, ref: int, count: int) -> tuple[list[int], list]:
+    """(step numbers, values) of one Real or Integer variable (``kind``) from step 0, ``count`` samples.
 
     Called through ctypes directly: libcosimpy 0.0.6's ``time_series_real_samples`` trims its
     result by the number of zero step numbers, which drops a sample whenever step 0 is read.
     """
     from libcosimpy.CosimObserver import CosimObserver
 
-    fn = _lib().cosim_observer_slave_get_real_samples
+    ctype = c_double if kind == "Real" else c_int
+    fn = getattr(_lib(), f"cosim_observer_slave_get_{kind.lower()}_samples")
     fn.restype = c_int64
     fn.argtypes = [POINTER(CosimObserver), c_int, c_uint32, c_int64, c_size_t,
-                   POINTER(c_double), POINTER(c_int64), POINTER(c_int64)]
-    values, steps, times = (c_double * count)(), (c_int64 * count)(), (c_int64 * count)()
-    n = fn(observer.ptr(), slave, ref, 0, count, values, steps, times)
-    if n < 0:
-        raise LibcosimError(f"could not read the samples of variable {ref} of slave {slave}: {_last_error()}")
-    return list(steps[:n]), list(values[:n])
-
-
-def _integer_samples(observer, slave: int, ref: int, count: int) -> tuple[list[int], list[int]]:
-    from libcosimpy.CosimObserver import CosimObserver
-
-    fn = _lib().cosim_observer_slave_get_integer_samples
-    fn.restype = c_int64
-    fn.argtypes = [POINTER(CosimObserver), c_int, c_uint32, c_int64, c_size_t,
-                   POINTER(c_int), POINTER(c_int64), POINTER(c_int64)]
-    values, steps, times = (c_int * count)(), (c_int64 * count)(), (c_int64 * count)()
+                   POINTER(ctype), POINTER(c_int64), POINTER(c_int64)]
+    values, steps, times = (ctype * count)(), (c_int64 * count)(), (c_int64 * count)()
     n = fn(observer.ptr(), slave, ref, 0, count, values, steps, times)
     if n < 0:
         raise LibcosimError(f"could not read the samples of variable {ref} of slave {slave}: {_last_error()}")
@@ -218,8 +205,8 @@ def run_ssp(ssp: Path | str, scenario: Optional[Path | str], system: System,
             for v in outputs[name]:
                 if v.type not in kinds:
                     continue
-                read = _real_samples if v.type == "Real" else _integer_samples
-                steps, values = read(series, index[name], int(v.valueReference), n_steps + 1)
+                steps, values = _samples("Real" if v.type == "Real" else "Integer", series, index[name],
+                                         int(v.valueReference), n_steps + 1)
                 if steps != list(range(n_steps + 1)):
                     raise LibcosimError(f"{name}.{v.name}: libcosim recorded steps {steps[:3]}..{steps[-3:]} "
                                         f"({len(steps)}), expected 0..{n_steps}")
@@ -261,17 +248,13 @@ def _read_file_log(log_dir: Path, instance: str, names: list[str], variables, n_
 
 # ====================================================================== command line
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m cosim.libcosim",
-        description="Run a case through OSP libcosim (libcosimpy) from its generated SSP and scenario, and "
-                    "write the same CSVs, summary.json and figures as python -m cosim.master.",
-        epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run, "
-               "130 interrupted (Ctrl-C; the previous results are left as they were).")
-    add_run_arguments(parser, out_help="output directory (default: results/<case>-libcosim/); replaced atomically "
-                                       "on success",
-                      fault_info_help="override the controllers' fault_info parameter (written into the SSP's binding)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no table, FMU errors only")
-    return parser
+    return run_parser(
+        "python -m cosim.libcosim",
+        "Run a case through OSP libcosim (libcosimpy) from its generated SSP and scenario, and write the same "
+        "CSVs, summary.json and figures as python -m cosim.master.",
+        out_help="output directory (default: results/<case>-libcosim/); replaced atomically on success",
+        fault_info_help="override the controllers' fault_info parameter (written into the SSP's binding)",
+        quiet_help="no progress bar, no table, FMU errors only")
 
 
 @command(_parser)
