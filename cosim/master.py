@@ -4,6 +4,9 @@ Runs a case (see :mod:`cosim.config.case`) once per compared controller and writ
 the output directory (default ``results/<case>/``): ``<controller>.csv`` (``time`` and every
 output of every FMU as ``<instance>.<variable>`` at every communication point, t = 0
 included), ``summary.json`` (:mod:`cosim.studies.metrics`) and the paper's figures (:mod:`cosim.studies.plots`).
+Each controller's fault-free twin (:mod:`cosim.engine.twin`: the same system, fault events
+removed) is run too, into ``twin/<controller>.csv``, for the ``fault_effect`` metrics
+(``--no-twin`` skips it).
 
 The loop is :func:`cosim.engine.loop.run_system`; a system is made by
 :func:`cosim.engine.system.build_system`; the options are shared with the libcosim runner
@@ -29,6 +32,7 @@ from cosim.config.case import COUPLINGS
 from cosim.config.errors import ConfigError
 from cosim.engine.loop import run_system
 from cosim.engine.system import build_system
+from cosim.engine.twin import fault_free
 
 __all__ = ["main"]
 
@@ -47,6 +51,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="co-simulation coupling (default: the case's, else jacobi): 'jacobi' steps all FMUs "
                              "on the outputs at t; 'gauss-seidel' steps them in the case's order on the "
                              "freshest outputs")
+    parser.add_argument("--no-twin", action="store_true",
+                        help="do not run each controller's fault-free twin (the same system with the fault "
+                             "events removed); summary.json's fault_effect is then null (about halves the time)")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bar, no table, no FMU warnings (FMU errors and the final error are "
                              "still shown)")
@@ -78,16 +85,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     console = Console(args.quiet)
 
-    def run_one(c: str, bar):
-        console.bar = bar
-        try:
-            return run_system(systems[c], on_log=console.log,
-                              progress=bar.update if bar is not None else None)
-        finally:
-            console.bar = None
+    def runner(system_of):
+        def run(c: str, bar):
+            console.bar = bar
+            try:
+                return run_system(system_of(c), on_log=console.log,
+                                  progress=bar.update if bar is not None else None)
+            finally:
+                console.bar = None
+        return run
 
-    return write_runs(case, chosen, systems, run_one, out_dir, coupling=coupling, fault_info=args.fault_info,
-                      plots=not args.no_plots, quiet=args.quiet)
+    twin_one = None if args.no_twin else runner(lambda c: fault_free(systems[c]))
+    return write_runs(case, chosen, systems, runner(systems.__getitem__), out_dir, coupling=coupling,
+                      fault_info=args.fault_info, plots=not args.no_plots, quiet=args.quiet, twin_one=twin_one)
 
 
 if __name__ == "__main__":

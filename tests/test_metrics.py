@@ -63,3 +63,71 @@ def test_figures_are_written(tmp_path):
 
 def test_block_means_of_100_samples():
     np.testing.assert_allclose(plots.block_means(np.r_[np.ones(100), 3 * np.ones(50)]), [1.0, 3.0])
+
+
+# ---------------------------------------------------------------- fault effect against the fault-free twin
+def twin_pair(deviation_deg, fault=2.0, n=1001):
+    """A run and its twin: the twin's psi_ref + 0.1 rad sine (a reference-like wander that must cancel),
+    the run the same plus ``deviation_deg(t)`` [deg] from the fault on; the run's y is 1 m off after it."""
+    t = np.arange(n) * H
+    base = math.pi - 0.001 + 0.1 * np.sin(t)            # wraps past +pi with the deviation
+    dev = np.where(t >= fault - 1e-9, np.vectorize(deviation_deg)(t), 0.0)
+    twin = pd.DataFrame({"time": t, "plant.x": t, "plant.y": 0 * t, "plant.psi": base})
+    run = pd.DataFrame({"time": t, "plant.x": t, "plant.y": np.where(t >= fault, 1.0, 0.0),
+                        "plant.psi": base + np.radians(dev)})
+    return run, twin
+
+
+def test_twin_deviation_ignores_what_the_twin_also_does():
+    run, twin = twin_pair(lambda t: 4.0 if t < 5.0 else -0.2)
+    fe = metrics.fault_effect(run, twin, 2.0)
+    assert fe["max_heading_deviation_deg"] == pytest.approx(4.0, abs=1e-9)   # through the +-pi wrap
+    assert fe["recovery_time_s"] == pytest.approx(3.0)
+    assert fe["steady_offset_deg"] == pytest.approx(-0.2, abs=1e-9)
+    assert fe["max_position_deviation_m"] == pytest.approx(1.0)
+
+
+def test_identical_twin_has_no_fault_effect():
+    run, twin = twin_pair(lambda t: 0.0)
+    assert metrics.fault_effect(run, twin, 2.0) == {"max_heading_deviation_deg": 0.0, "recovery_time_s": 0.0,
+                                                   "steady_offset_deg": 0.0, "max_position_deviation_m": 1.0}
+
+
+@pytest.mark.parametrize("tail_deg, recovered", [(0.5 - 1e-6, True), (-(0.5 - 1e-6), True),
+                                                 (0.5 + 1e-6, False), (-(0.5 + 1e-6), False)])
+def test_recovery_at_the_half_degree_band_boundary(tail_deg, recovered):
+    """Just inside |psi - psi_twin| < 0.5 deg to the end is recovered (2 s after the fault), just outside
+    is never (exactly 0.5 deg is a matter of float rounding in ssa, so it is not asserted)."""
+    run, twin = twin_pair(lambda t: 3.0 if t < 4.0 else tail_deg)
+    fe = metrics.fault_effect(run, twin, 2.0)
+    if recovered:
+        assert fe["recovery_time_s"] == pytest.approx(2.0)
+    else:
+        assert fe["recovery_time_s"] is None
+
+
+def test_twin_on_another_time_grid_is_refused():
+    run, twin = twin_pair(lambda t: 0.0)
+    with pytest.raises(ValueError, match="time grid"):
+        metrics.fault_effect(run, twin.iloc[:-1], 2.0)
+
+
+def test_cost_and_controllability_do_not_apply_to_bftc():
+    m = metrics.mark_not_applicable(metrics.controller_metrics(synthetic(), 2.0), "build/BFTC.fmu")
+    assert m["cost_mean"] is None and m["controllable"] is None
+    assert metrics.mark_not_applicable(metrics.controller_metrics(synthetic(), 2.0), "FTMPC")["cost_mean"] == 3.0
+
+
+def test_fault_free_twin_drops_fault_events_only():
+    from cosim.config.scenario import parse_scenario
+    from cosim.engine.system import System
+    from cosim.engine.twin import fault_free
+    scenario = parse_scenario({"defaults": {"action": "override"}, "events": [
+        {"time": 1.0, "model": "plant", "variable": "rudder_stuck", "value": True},
+        {"time": 1.0, "model": "plant", "variable": "rudder_stuck_angle", "value": 0.2},
+        {"time": 1.0, "model": "controller", "variable": "fault_rudder_stuck", "value": True},
+        {"time": 2.0, "model": "plant", "variable": "dist_X_amp", "value": 0.1}]}, None)
+    system = System("s", (), (), 5.0, 0.01, scenario)
+    twin = fault_free(system)
+    assert [(e.model, e.variable) for e in twin.scenario.events] == [("plant", "dist_X_amp")]
+    assert fault_free(System("s", (), (), 5.0, 0.01, None)).scenario is None

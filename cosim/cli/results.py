@@ -15,9 +15,13 @@ __all__ = ["write_runs"]
 
 def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, out_dir: Path, *, coupling: str,
                fault_info: Optional[str], plots: bool, quiet: bool, engine: Optional[str] = None,
-               failures: tuple = (RunError,)) -> int:
+               failures: tuple = (RunError,), twin_one: Optional[Callable] = None) -> int:
     """Run each chosen controller with ``run_one(controller, progress_bar_or_None) -> DataFrame`` and
     write, atomically, its CSV, ``summary.json`` and the figures into ``out_dir``; print the table.
+
+    ``twin_one(controller, progress_bar_or_None) -> DataFrame`` runs the controller's fault-free twin
+    (:func:`cosim.engine.twin.fault_free`); its CSV goes to ``out_dir/twin/<controller>.csv``, and
+    summary.json's ``fault_effect`` and the heading figure use it. None: no twin.
 
     Shared by ``python -m cosim.master`` and ``python -m cosim.libcosim``. Returns the exit status: 0, 1 on a failed run
     (an exception in ``failures``, or any other error, reported in one line), 130 on Ctrl-C.
@@ -31,30 +35,38 @@ def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, ou
     current = None
     try:
         with atomic_directory(out_dir) as tmp:
-            results = {}
-            for c in chosen:
-                current = c
+            results, twins = {}, {}
+
+            def with_bar(run, c, what):
                 bar = None
                 if show_bar:
                     from tqdm import tqdm
-                    bar = tqdm(total=systems[c].n_steps, desc=f"{case.name} {c}{suffix}", unit="step",
+                    bar = tqdm(total=systems[c].n_steps, desc=f"{case.name} {c}{what}{suffix}", unit="step",
                                file=sys.stderr, leave=False)
                 try:
-                    df = run_one(c, bar)
+                    return run(c, bar)
                 finally:
                     if bar is not None:
                         bar.close()
-                df.to_csv(tmp / f"{c}.csv", index=False)
-                results[c] = df
+
+            for c in chosen:
+                current = c
+                results[c] = with_bar(run_one, c, "")
+                results[c].to_csv(tmp / f"{c}.csv", index=False)
+                if twin_one is not None:
+                    current = f"{c}, fault-free twin"
+                    twins[c] = with_bar(twin_one, c, " twin")
+                    (tmp / "twin").mkdir(exist_ok=True)
+                    twins[c].to_csv(tmp / "twin" / f"{c}.csv", index=False)
             current = None
             summary = metrics.summarize(case, results, fault_time, coupling=coupling,
-                                        fault_info=fault_info, labels=labels)
+                                        fault_info=fault_info, labels=labels, twins=twins)
             if engine:
                 summary["engine"] = engine
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
             if plots:
                 from cosim.studies import plots as figures
-                figures.make_figures(results, tmp, fault_time=fault_time, labels=labels,
+                figures.make_figures(results, tmp, fault_time=fault_time, labels=labels, twins=twins,
                                      figures=case.figures, title=f"{case.name}{suffix}: {case.description}")
     except failures as exc:
         return fail(1, f"{case.name} [{current}]: {exc}; no results written")

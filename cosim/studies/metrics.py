@@ -19,6 +19,23 @@ Definitions (SI and radians inside, degrees only in the reported names ending in
 
 A metric whose signals the run does not have is left out; None means "never" (no settling,
 no detection).
+
+Fault effect (``fault_effect``, :func:`fault_effect`): the run against its fault-free twin
+(:func:`cosim.engine.twin.fault_free`: the same system with the fault events removed), so
+reference steps and the disturbance cancel and only the fault's own effect remains. With the
+heading deviation d_psi = ssa(psi - psi_twin):
+
+* ``max_heading_deviation_deg``: max |d_psi| from the fault on;
+* ``recovery_time_s``: from the fault until |d_psi| < ``RECOVERY_BAND_DEG`` (0.5 deg, strictly
+  below) and stays there to the end; 0 if it never leaves the band, None if it is outside at
+  the last sample (never recovered);
+* ``steady_offset_deg``: mean d_psi over the last ``STEADY_WINDOW_S`` (2 s) of the run;
+* ``max_position_deviation_m``: max distance between the run's and the twin's (x, y) from the
+  fault on.
+
+Metrics that do not apply to a controller are None, not 0 (``NOT_APPLICABLE``: BFTC has no
+optimisation cost, and its status 2 is a saturation alarm of its adaptive law, not a loss of
+yaw authority, so ``cost_mean`` and ``controllable`` say nothing about it).
 """
 from __future__ import annotations
 
@@ -27,10 +44,17 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
-__all__ = ["ssa", "fault_time", "controller_metrics", "summarize", "format_table", "SETTLE_BAND_DEG"]
+__all__ = ["ssa", "fault_time", "controller_metrics", "fault_effect", "summarize", "format_table",
+           "SETTLE_BAND_DEG", "RECOVERY_BAND_DEG", "STEADY_WINDOW_S", "NOT_APPLICABLE"]
 
 SETTLE_BAND_DEG = 1.0
 STEADY_FRACTION = 0.10
+RECOVERY_BAND_DEG = 0.5
+"""|psi - psi_twin| below this (strictly) counts as recovered [deg]"""
+STEADY_WINDOW_S = 2.0
+"""the steady offset is the mean deviation over the last this many seconds [s]"""
+NOT_APPLICABLE = {"BFTC": ("cost_mean", "controllable", "not_controllable_samples")}
+"""Controller FMU -> the metrics that say nothing about it (reported as None)."""
 
 
 def ssa(angle):
@@ -116,9 +140,68 @@ def controller_metrics(df, fault_t: Optional[float]) -> dict[str, Any]:
     return m
 
 
+def fault_effect(df, twin, fault_t: Optional[float]) -> dict[str, Optional[float]]:
+    """The fault's effect on a run ``df``: its deviation from the fault-free ``twin`` (see the module doc).
+
+    Both DataFrames are the master's (same time grid); the deviations are taken from ``fault_t``
+    on (from t = 0 when None). Keys whose signals are missing are None.
+    """
+    t = df["time"].to_numpy(dtype=float)
+    t_twin = twin["time"].to_numpy(dtype=float)
+    if len(t) != len(t_twin) or not np.allclose(t, t_twin, atol=1e-9):
+        raise ValueError("the run and its twin are not on the same time grid")
+    t_f = 0.0 if fault_t is None else float(fault_t)
+    after = t >= t_f - 1e-9
+    out: dict[str, Optional[float]] = dict.fromkeys(
+        ("max_heading_deviation_deg", "recovery_time_s", "steady_offset_deg", "max_position_deviation_m"))
+    if not after.any():
+        return out
+    if "plant.psi" in df.columns and "plant.psi" in twin.columns:
+        d = np.degrees(ssa(df["plant.psi"].to_numpy(float) - twin["plant.psi"].to_numpy(float)))
+        da = np.abs(d[after])
+        out["max_heading_deviation_deg"] = _f(np.max(da))
+        outside = np.flatnonzero(~(da < RECOVERY_BAND_DEG))
+        if outside.size == 0:
+            out["recovery_time_s"] = 0.0
+        elif outside[-1] == da.size - 1:
+            out["recovery_time_s"] = None
+        else:
+            out["recovery_time_s"] = _f(t[after][outside[-1] + 1] - t_f)
+        tail = t >= t[-1] - STEADY_WINDOW_S - 1e-9
+        out["steady_offset_deg"] = _f(np.mean(d[tail]))
+    if all(c in frame.columns for c in ("plant.x", "plant.y") for frame in (df, twin)):
+        dist = np.hypot(df["plant.x"].to_numpy(float) - twin["plant.x"].to_numpy(float),
+                        df["plant.y"].to_numpy(float) - twin["plant.y"].to_numpy(float))
+        out["max_position_deviation_m"] = _f(np.max(dist[after]))
+    return out
+
+
+def mark_not_applicable(m: dict[str, Any], fmu) -> dict[str, Any]:
+    """``m`` with the metrics that do not apply to the controller FMU ``fmu`` (a build name such as
+    "BFTC" or a path to BFTC.fmu) set to None."""
+    from pathlib import Path
+    for key in NOT_APPLICABLE.get(Path(str(fmu)).stem if fmu else "", ()):
+        if key in m:
+            m[key] = None
+    return m
+
+
 def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupling: str,
-              fault_info: Optional[str], labels: Mapping[str, str]) -> dict[str, Any]:
-    """summary.json: the case's settings and the metrics of every controller run."""
+              fault_info: Optional[str], labels: Mapping[str, str],
+              twins: Optional[Mapping[str, Any]] = None) -> dict[str, Any]:
+    """summary.json: the case's settings and the metrics of every controller run.
+
+    ``twins``: {controller: DataFrame of its fault-free twin}; each controller with a twin gets
+    ``fault_effect`` (:func:`fault_effect`), the others ``fault_effect = None``.
+    """
+    twins = twins or {}
+
+    def entry(name, df):
+        fmu = case.controllers[name].fmu if name in case.controllers else None
+        m = mark_not_applicable(controller_metrics(df, fault_t), fmu)
+        m["fault_effect"] = fault_effect(df, twins[name], fault_t) if name in twins else None
+        return {"label": labels.get(name, name), **m}
+
     return {
         "case": case.name,
         "description": case.description,
@@ -128,27 +211,35 @@ def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupli
         "coupling": coupling,
         "fault_info_override": fault_info,
         "fault_time_s": fault_t,
-        "controllers": {name: {"label": labels.get(name, name), **controller_metrics(df, fault_t)}
-                        for name, df in results.items()},
+        "fault_free_twin": bool(twins),
+        "controllers": {name: entry(name, df) for name, df in results.items()},
     }
+
+
+def _flat(c: Mapping[str, Any]) -> dict[str, Any]:
+    """A controller's metrics with ``fault_effect`` spread out as ``fault_effect.<key>``."""
+    out = {k: v for k, v in c.items() if k != "fault_effect"}
+    for k, v in (c.get("fault_effect") or {}).items():
+        out[f"fault_effect.{k}"] = v
+    return out
 
 
 def format_table(summary: Mapping[str, Any]) -> str:
     """The metrics as a text table, one column per controller."""
-    ctrl = summary["controllers"]
+    ctrl = {n: _flat(c) for n, c in summary["controllers"].items()}
     names = list(ctrl)
     keys = list(dict.fromkeys(k for n in names for k in ctrl[n] if k != "label"))
     head = f"{summary['case']}: fault at {summary['fault_time_s']} s"
     width = max([len(k) for k in keys] + [10])
 
-    def cell(v):
-        if v is None:
-            return "never"
+    def cell(v, key):
+        if v is None:   # a time that never came, or a metric that does not apply
+            return "never" if key.endswith(("time_s", "delay_s")) else "n/a"
         if isinstance(v, float):
             return f"{v:.4g}"
         return str(v)
 
-    cols = [[ctrl[n]["label"]] + [cell(ctrl[n][k]) if k in ctrl[n] else "-" for k in keys] for n in names]
+    cols = [[ctrl[n]["label"]] + [cell(ctrl[n][k], k) if k in ctrl[n] else "-" for k in keys] for n in names]
     widths = [max(len(x) for x in col) for col in cols]
     lines = [head, " " * width + "  " + "  ".join(c[0].rjust(w) for c, w in zip(cols, widths))]
     for i, k in enumerate(keys, start=1):

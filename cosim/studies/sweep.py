@@ -27,7 +27,9 @@ Spec format::
 
 Axes (defaults from the base case where it has them):
 
-    controller         ftmpc | mpc | bftc (FTMPC.fmu, FTMPC.fmu with fault_tolerant = false, BFTC.fmu)
+    controller         ftmpc | mpc | mpc_all | bftc (``CONTROLLERS``: FTMPC.fmu rudder-first; FTMPC.fmu with
+                       fault_tolerant = false and the rudder alone, the paper's MPC; the same over all
+                       actuators; BFTC.fmu)
     fault_info         oracle | detect                              (default: the base case's)
     fault_type         none | rudder_stuck | rudder_stuck_at_current | T1_effectiveness | T2_effectiveness,
                        or several joined by "+" (e.g. "T1_effectiveness+rudder_stuck")
@@ -80,8 +82,10 @@ __all__ = ["SweepError", "Spec", "load_spec", "expand", "make_system", "run_poin
 
 SWEEPS_DIR = COSIM_DIR / "sweeps"
 CONTROLLERS = {
-    "ftmpc": ControllerConfig("ftmpc", "FTMPC", "FTMPC", {"fault_tolerant": True}),
-    "mpc": ControllerConfig("mpc", "FTMPC", "MPC", {"fault_tolerant": False}),
+    "ftmpc": ControllerConfig("ftmpc", "FTMPC", "FTMPC", {"fault_tolerant": True, "actuators": "rudder_first"}),
+    "mpc": ControllerConfig("mpc", "FTMPC", "MPC", {"fault_tolerant": False, "actuators": "rudder"}),
+    "mpc_all": ControllerConfig("mpc_all", "FTMPC", "MPC (all actuators)", {"fault_tolerant": False,
+                                                                          "actuators": "all"}),
     "bftc": ControllerConfig("bftc", "BFTC", "BFTC", {"fault_tolerant": True}),
 }
 FAULT_INFO = ("oracle", "detect")
@@ -92,7 +96,10 @@ _TOP_KEYS = {"description", "base_case", "stop_time", "coupling", "fixed", "grid
 _TIMING = ("solve_time_mean_ms", "solve_time_median_ms", "solve_time_p99_ms")
 """Metrics that are wall-clock measurements (differ between any two runs)."""
 RESULT_COLUMNS = ("key", "ok", "error", *AXES, "recovered", "recovery_time_s", "max_heading_error_deg",
-                  "controllable", "not_controllable_samples")
+                  "steady_offset_deg", "max_position_deviation_m", "controllable", "not_controllable_samples")
+"""``recovered``, ``recovery_time_s``, ``max_heading_error_deg`` (max |psi - psi_twin|), ``steady_offset_deg`` and
+``max_position_deviation_m`` are the run's fault effect against its fault-free twin
+(:func:`cosim.studies.metrics.fault_effect`); ``controllable`` is None for a controller it does not apply to."""
 
 
 class SweepError(ValueError):
@@ -397,6 +404,7 @@ def run_point(run: Mapping[str, Any], system: System, fault_t: Optional[float],
     from cosim.engine.system import validate_system
     from cosim.hosting.variables import describe
     from cosim.studies import metrics
+    from cosim.engine.twin import fault_free
     start = time.perf_counter()
     record: dict[str, Any] = {**run, "ok": False, "error": None, "metrics": {}}
     try:
@@ -404,7 +412,9 @@ def run_point(run: Mapping[str, Any], system: System, fault_t: Optional[float],
         variables = {f.name: describe(f.fmu) for f in system.fmus}
         system = validate_system(system, variables, where=f"run {run['key']}")
         df = run_system(system)
-        m = metrics.controller_metrics(df, fault_t)
+        m = metrics.mark_not_applicable(metrics.controller_metrics(df, fault_t),
+                                        system.fmu(CONTROLLER_INSTANCE).fmu)
+        m["fault_effect"] = metrics.fault_effect(df, run_system(fault_free(system)), fault_t)
         record.update(ok=True, metrics=m)
         if keep_trace:
             record["trace"] = df
@@ -527,16 +537,20 @@ def _load_record(out_dir: Path, key: str) -> Optional[dict[str, Any]]:
 
 def _row(record: Mapping[str, Any]) -> dict[str, Any]:
     m = record.get("metrics") or {}
-    settle = m.get("heading_settling_time_after_fault_s")
+    fe = m.get("fault_effect") or {}
+    recovery = fe.get("recovery_time_s")
     row = {k: record.get(k) for k in ("key", "case", "stop_time", "coupling", *AXES, "ok", "error")}
     row.update({
-        "recovered": bool(record.get("ok")) and settle is not None,
-        "recovery_time_s": settle,
-        "max_heading_error_deg": m.get("max_abs_heading_error_after_fault_deg"),
+        "recovered": bool(record.get("ok")) and bool(fe) and recovery is not None,
+        "recovery_time_s": recovery,
+        "max_heading_error_deg": fe.get("max_heading_deviation_deg"),
+        "steady_offset_deg": fe.get("steady_offset_deg"),
+        "max_position_deviation_m": fe.get("max_position_deviation_m"),
         "controllable": m.get("controllable"),
         "not_controllable_samples": m.get("not_controllable_samples"),
     })
-    row.update({f"m.{k}": v for k, v in m.items() if k != "label"})
+    row.update({f"m.{k}": v for k, v in m.items() if k not in ("label", "fault_effect")})
+    row.update({f"m.fault_effect.{k}": v for k, v in fe.items()})
     row["elapsed_s"] = record.get("elapsed_s")
     row["host"] = record.get("host")
     return row
@@ -546,7 +560,8 @@ def _table(records: Iterable[Mapping[str, Any]]):
     import pandas as pd
 
     df = pd.DataFrame([_row(r) for r in records])
-    for col in ("recovery_time_s", "max_heading_error_deg", *_NUMERIC):
+    for col in ("recovery_time_s", "max_heading_error_deg", "steady_offset_deg", "max_position_deviation_m",
+                *_NUMERIC):
         if col in df:
             df[col] = pd.to_numeric(df[col], errors="coerce")
     return df
@@ -763,7 +778,8 @@ def summary_text(result: SweepResult) -> str:
                     max_heading_error_deg=("max_heading_error_deg", "median"),
                     not_controllable=("controllable", lambda s: int((s == False).sum())))  # noqa: E712
         agg = agg.rename(columns={"recovered": "recovered_fraction", "recovery_time_s": "median_recovery_s",
-                                  "max_heading_error_deg": "median_max_err_deg"})
+                                  "max_heading_error_deg": "median_max_dev_deg"})
+        lines.append("fault effect against the fault-free twin: recovered = |psi - psi_twin| < 0.5 deg to the end")
         lines.append(agg.to_string(float_format=lambda x: f"{x:.3g}"))
     lines.append(f"table: {result.table_path}")
     return "\n".join(lines)

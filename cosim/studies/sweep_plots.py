@@ -1,6 +1,9 @@
 """Figures of a sweep (:mod:`cosim.studies.sweep`): heat maps of recovery time and max heading error over
 (fault parameter, fault time) per controller, and the fraction of recovered runs per controller.
 
+Both maps measure the fault's effect against the run's fault-free twin (``fault_effect`` of
+:mod:`cosim.studies.metrics`), so reference steps do not enter them.
+
 * ``heatmap_recovery_time_<fault_type>.png`` and ``heatmap_max_heading_error_<fault_type>.png``:
   x = the stuck angle alpha [deg] (rudder-stuck faults) or the thruster effectiveness
   (thruster faults; ``..._vs_effectiveness.png`` for a combined fault that has both), y = the
@@ -30,6 +33,11 @@ def _mpl():
 def _wrap(text: str, width: int = 90) -> str:
     import textwrap
     return "\n".join(textwrap.fill(line, width) for line in text.splitlines())
+
+
+def _chars(fig) -> int:
+    """Characters of a 9 pt title that fit the figure's width (about 13 per inch), so it is never clipped."""
+    return max(30, int(fig.get_figwidth() * 13))
 
 
 def _heatmap(plt, df, xcol, metric, label, title, path, recovery):
@@ -85,8 +93,8 @@ def _heatmap(plt, df, xcol, metric, label, title, path, recovery):
         ax.set_ylabel("fault time [s]")
         ax.set_title(f"{controllers[j]} ({infos[i]})", fontsize=9)
     fig.colorbar(image, ax=axes.ravel().tolist(), label=label)
-    fig.suptitle(_wrap(title), fontsize=9)
-    fig.savefig(path, dpi=110)
+    fig.suptitle(_wrap(title, _chars(fig)), fontsize=9)
+    fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.15)
     plt.close(fig)
     return path
 
@@ -121,9 +129,10 @@ def _recovered(plt, df, path, title):
         ax.set_ylim(0, 1.15)
         ax.set_ylabel("fraction recovered")
         ax.set_title(ftype, fontsize=9)
-        ax.legend(title="fault info", fontsize=7, title_fontsize=7)
-    fig.suptitle(_wrap(title), fontsize=9)
-    fig.savefig(path, dpi=110)
+        ax.legend(title="fault info", fontsize=7, title_fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0)
+    fig.suptitle(_wrap(title, _chars(fig)), fontsize=9)
+    fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.15)
     plt.close(fig)
     return path
 
@@ -143,8 +152,10 @@ def make_figures(df, out_dir: Path, title: str = "") -> list[Path]:
             if xcol == "effectiveness" and "alpha_deg" in sub and sub["alpha_deg"].notna().any():
                 tag += "_vs_effectiveness"      # a combined fault: one map over alpha, one over effectiveness
             for metric, label, name, recovery in (
-                    ("recovery_time_s", "recovery time [s] (x: not recovered)", "recovery_time", True),
-                    ("max_heading_error_deg", "max |heading error| after the fault [deg]", "max_heading_error", False)):
+                    ("recovery_time_s", "recovery time [s], |psi - psi_twin| < 0.5 deg (x: not recovered)",
+                     "recovery_time", True),
+                    ("max_heading_error_deg", "max |psi - psi_twin| after the fault [deg]", "max_heading_error",
+                     False)):
                 p = _heatmap(plt, sub_x, xcol, metric, label, f"{title}\n{ftype}: {label}",
                              out_dir / f"heatmap_{name}_{tag}.png", recovery)
                 if p is not None:
