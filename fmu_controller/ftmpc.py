@@ -44,6 +44,25 @@ at its limit for longer than ``sat_alarm_time`` while the heading error is outsi
 and has not decreased (by more than a tenth of the band). With the rudder-only modes the law,
 its outputs and its status are those of the rudder-only FTMPC exactly.
 
+Actuator set (``MPCSettings.actuators``), i.e. what the law optimises while the rudder is known
+healthy (a known stuck rudder always hands the heading to Theta_f = [T1, T2], eq. 11):
+
+* ``"all"``: T1, T2 and delta_R with the small split weight R_Theta (our first reading; kept as
+  the fault-unaware baseline ``mpc_all`` with ``fault_tolerant = false``);
+* ``"rudder"``: delta_R alone, T1 = T2 = 0 (mode "rudder"). With ``fault_tolerant = false`` this
+  is the paper's conventional MPC: no fault response, no auxiliary thrusters (section 4.2: it
+  "lacks a fault response strategy, preventing it from leveraging auxiliary thrusters"). It
+  never reports status 2 (it is fault-unaware by design, and from rest its rudder simply has
+  no authority yet);
+* ``"rudder_first"``: the paper's FTMPC (section 2: the thrusters are "a backup mechanism"):
+  T1, T2 and delta_R, with the thrusters' R_Theta entries multiplied by ``aux_weight``. In cruise
+  the rudder holds the heading and T1, T2 stay near zero (below 1 N against eq. (40)'s
+  disturbance); where the rudder has too little authority (its force grows with u^2, so from
+  rest and at low speed) the same QP finds the rudder's moment too small and brings the
+  thrusters in, as much as the heading error is worth. No switch, no speed threshold: the
+  thrusters' share falls smoothly as the AUV gathers speed (the efforts figure shows it in the
+  first seconds of every case).
+
 Cost per sample (docs/ftmpc.md, Speed): the condensed matrices (H, the terminal rows, and the
 maps from the affine term c to the QP's linear term and bounds) are rebuilt only on
 re-linearisation; everything a sample needs (delay prediction, c, the QP data, the QP, the
@@ -74,6 +93,10 @@ DEAD_EFFECTIVENESS = 0.01
 EFFECTIVENESS_RESOLUTION = 1e-3
 """Known effectiveness is rounded to this before use, so a mode is built once per fault, not per sample."""
 _INPUT_NAMES = {0: "T1", 1: "T2", 3: "delta_R"}
+ACTUATOR_SETS = ("all", "rudder", "rudder_first")
+"""``MPCSettings.actuators``: what the law optimises while the rudder is healthy (module doc)."""
+RUDDER_INPUTS = (3,)
+"""delta_R alone: the paper's conventional MPC (actuators = "rudder")."""
 
 
 @dataclass(frozen=True)
@@ -119,8 +142,17 @@ class MPCSettings:
     saturated turn (up to 7.5 s in case 3's LOS turns) is not a loss of controllability."""
     sat_band: float = math.radians(1.0)
     """... while |e_psi| is above this [rad] and has not decreased by a tenth of it over that time"""
+    actuators: str = "all"
+    """what is optimised while the rudder is healthy: "all", "rudder" (delta_R alone, T1 = T2 = 0) or
+    "rudder_first" (all, the thrusters' split weight times ``aux_weight``); see the module doc"""
+    aux_weight: float = 1e4
+    """factor on the thrusters' R_Theta entries in the healthy mode with actuators = "rudder_first" [-]"""
 
     def __post_init__(self):
+        if self.actuators not in ACTUATOR_SETS:
+            raise ValueError(f"actuators = {self.actuators!r}; use one of {', '.join(ACTUATOR_SETS)}")
+        if not (self.aux_weight >= 1.0 and math.isfinite(self.aux_weight)):
+            raise ValueError(f"aux_weight = {self.aux_weight} must be a finite number >= 1")
         if self.horizon < 1 or not self.sample_time > 0:
             raise ValueError(f"horizon must be >= 1 and sample_time > 0 (got {self.horizon}, {self.sample_time})")
         if min(self.q_psi, self.q_v, self.q_r, self.r_Y, self.r_N, self.rho_Theta) <= 0:
@@ -221,7 +253,9 @@ class TubeMPC:
         self.Q = np.diag([settings.q_psi, settings.q_v, settings.q_r])
         self.R_tau = np.diag([settings.r_Y, settings.r_N])
         self._full_lb, self._full_ub = np.array(params.Theta_min), np.array(params.Theta_max)
-        self.modes = {"healthy": self._make_mode(HEALTHY_INPUTS), "fault": self._make_mode(FAULT_INPUTS)}
+        healthy = RUDDER_INPUTS if settings.actuators == "rudder" else HEALTHY_INPUTS
+        self.modes = {self.mode_name(healthy, (1.0,) * len(healthy)): self._make_mode(healthy),
+                      "fault": self._make_mode(FAULT_INPUTS)}
         self._selections: dict = {}   # (rudder_stuck, e1, e2) -> (inputs, mode, its name, effectiveness4)
         self.last_Theta = np.array([0.0, 0.0, settings.T_m, 0.0])
         self.fallbacks = 0
@@ -246,6 +280,8 @@ class TubeMPC:
                 return "healthy"
             if inputs == tuple(FAULT_INPUTS):
                 return "fault"
+            if inputs == RUDDER_INPUTS:
+                return "rudder"
         if not inputs:
             return "none"
         return "+".join(_INPUT_NAMES[i] + ("" if e == 1.0 else f"*{e:g}") for i, e in zip(inputs, eff))
@@ -253,7 +289,10 @@ class TubeMPC:
     def select(self, fault: FaultInfo) -> tuple[tuple[int, ...], tuple[float, ...]]:
         """The optimised inputs and their effectiveness for what is known about the actuators."""
         e = self.effectiveness4(fault)
-        candidates = (0, 1) if fault.rudder_stuck else (0, 1, 3)
+        if fault.rudder_stuck:
+            candidates = (0, 1)
+        else:
+            candidates = RUDDER_INPUTS if self.s.actuators == "rudder" else (0, 1, 3)
         inputs = tuple(i for i in candidates if e[i] >= DEAD_EFFECTIVENESS)
         return inputs, tuple(float(e[i]) for i in inputs)
 
@@ -299,6 +338,10 @@ class TubeMPC:
         Bt = self._force_map(self.u_op, inputs, eff)
         ranges = np.maximum(np.abs(full_lb), np.abs(full_ub))[list(inputs)]
         R_Theta = s.rho_Theta * np.diag(1.0 / ranges ** 2)
+        if s.actuators == "rudder_first" and 3 in inputs:   # healthy rudder: the thrusters are the backup
+            for k, i in enumerate(inputs):
+                if i in (0, 1):
+                    R_Theta[k, k] *= s.aux_weight
         R = Bt.T @ self.R_tau @ Bt + R_Theta
         w_bar = np.abs(self.lateral.disturbance_map(self.u_op)) @ np.asarray(s.d_bar)
         w_bar = np.maximum(w_bar, 1e-9)  # keep W full-dimensional when a bound is zero
@@ -387,7 +430,7 @@ class TubeMPC:
         Theta[list(inputs)] = Theta_sel
         if not np.isfinite(Theta).all():  # last line of defence: never publish NaN
             Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
-        elif self.last_mode not in ("healthy", "fault") and (
+        elif self.last_mode not in ("healthy", "fault", "rudder") and (
                 self._saturation_alarm(mode, Theta[list(inputs)], u, abs(e_psi))
                 or self._no_trim(mode, Theta * e4, u, float(meas.v))):
             status = STATUS_NOT_CONTROLLABLE

@@ -38,6 +38,12 @@ class FTMPC(ControllerSlave):
         self.declare("moves", "parameter", _DEFAULTS.moves, "free input moves over the horizon (move blocking)")
         self.declare("solver", "parameter", _DEFAULTS.solver, "CasADi conic plugin: daqp, qpoases or osqp")
         self.declare("max_iter", "parameter", _DEFAULTS.max_iter, "QP solver iteration limit")
+        self.declare("actuators", "parameter", _DEFAULTS.actuators,
+                     "what is optimised while the rudder is healthy: 'all' (T1, T2, delta_R), 'rudder' (delta_R "
+                     "alone, T1 = T2 = 0: with fault_tolerant = false the paper's conventional MPC) or "
+                     "'rudder_first' (all, thrusters weighted by aux_weight: the paper's FTMPC)")
+        self.declare("aux_weight", "parameter", _DEFAULTS.aux_weight,
+                     "factor on the thrusters' split weight while the rudder is healthy (actuators = rudder_first)")
         self.declare("delay_compensation", "parameter", _DEFAULTS.delay_compensation,
                      "plan from the state predicted one sample ahead with the command on its way "
                      "(true for Jacobi coupling; false when the plant's fresh outputs arrive first)")
@@ -50,7 +56,8 @@ class FTMPC(ControllerSlave):
                                rho_Theta=self.rho_Theta, moves=int(self.moves),
                                d_bar=(self.d_bar_X, self.d_bar_Y, self.d_bar_N),
                                solver=self.solver, max_iter=int(self.max_iter),
-                               delay_compensation=bool(self.delay_compensation))
+                               delay_compensation=bool(self.delay_compensation),
+                               actuators=str(self.actuators), aux_weight=float(self.aux_weight))
         law = TubeMPC(settings, self.model_parameters())
         for name, mode in law.modes.items():
             self.info(f"tube ({name}): tightened input bounds {mode.tube.lb.round(3).tolist()} .. "

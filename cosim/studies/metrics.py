@@ -234,7 +234,7 @@ def format_table(summary: Mapping[str, Any]) -> str:
 
     def cell(v, key):
         if v is None:   # a time that never came, or a metric that does not apply
-            return "never" if key.endswith(("time_s", "delay_s")) else "n/a"
+            return "never" if key.endswith("_s") else "n/a"
         if isinstance(v, float):
             return f"{v:.4g}"
         return str(v)
