@@ -59,9 +59,11 @@ healthy (a known stuck rudder always hands the heading to Theta_f = [T1, T2], eq
   the rudder holds the heading and T1, T2 stay near zero (below 1 N against eq. (40)'s
   disturbance); where the rudder has too little authority (its force grows with u^2, so from
   rest and at low speed) the same QP finds the rudder's moment too small and brings the
-  thrusters in, as much as the heading error is worth. No switch, no speed threshold: the
-  thrusters' share falls smoothly as the AUV gathers speed (the efforts figure shows it in the
-  first seconds of every case).
+  thrusters in, as much as the heading error is worth; so does a heading error that saturates the
+  rudder at any speed (a 90 deg turn, case 3's corners). No switch, no speed threshold: the
+  thrusters' share falls smoothly as the AUV gathers speed (from rest a 0.2 deg error gets
+  +-1.2 N of differential thrust, at cruise +-0.06 N and 9 deg of rudder; the efforts figure
+  shows it in the first seconds of every case).
 
 Cost per sample (docs/ftmpc.md, Speed): the condensed matrices (H, the terminal rows, and the
 maps from the affine term c to the QP's linear term and bounds) are rebuilt only on

@@ -11,9 +11,9 @@ from cosim.master import main
 from tests.fmus import build_test_fmus
 
 PAPER = {  # section, stop time, Tm, N, psi0, stuck angle [deg], fault time, controllers
-    "case1": ("4.1", 10.0, 50.0, 10, 0.0, 15.0, 1.5, ["mpc", "ftmpc"]),
-    "case2": ("4.2", 40.0, 70.0, 20, 0.0, -10.0, 9.5, ["mpc", "ftmpc"]),
-    "case3": ("4.3", 60.0, 90.0, 30, -math.pi / 2, 10.0, 20.0, ["mpc", "ftmpc", "bftc"]),
+    "case1": ("4.1", 10.0, 50.0, 10, 0.0, 15.0, 1.5, ["mpc", "ftmpc", "mpc_all"]),
+    "case2": ("4.2", 40.0, 70.0, 20, 0.0, -10.0, 9.5, ["mpc", "ftmpc", "mpc_all"]),
+    "case3": ("4.3", 60.0, 90.0, 30, -math.pi / 2, 10.0, 20.0, ["mpc", "ftmpc", "mpc_all", "bftc"]),
 }
 
 
@@ -31,7 +31,10 @@ def test_paper_cases_carry_the_papers_settings(name):
     shared = case.fmus["controller"]["parameters"]
     assert (shared["Tm"], shared["horizon"], shared["sample_time"]) == (Tm, N, 0.01)
     assert case.fmus["plant"]["parameters"]["psi0"] == psi0
-    assert case.controllers["mpc"].parameters == {"fault_tolerant": False}
+    # the paper's conventional MPC: no fault response, rudder only; ours over all actuators kept apart
+    assert case.controllers["mpc"].parameters == {"fault_tolerant": False, "actuators": "rudder"}
+    assert case.controllers["mpc_all"].parameters == {"fault_tolerant": False, "actuators": "all"}
+    assert case.controllers["ftmpc"].parameters["actuators"] == "rudder_first"
     assert case.controllers["ftmpc"].fmu == "FTMPC" and case.controllers["ftmpc"].parameters["fault_tolerant"]
     plant = case.fmus["plant"]["parameters"]
     for ch in "XYN":  # the controllers' disturbance bounds are the case's amplitudes

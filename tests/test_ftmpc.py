@@ -201,3 +201,46 @@ def test_saved_state_continues_the_same_loop():
         c1, c2 = ref.step(*a), restored.step(*a)
         assert (c1.T1, c1.T2, c1.delta_R_cmd, c1.status) == pytest.approx((c2.T1, c2.T2, c2.delta_R_cmd, c2.status),
                                                                           abs=1e-9)
+
+
+# ---------------------------------------------------------------- actuator sets (MPCSettings.actuators)
+def _actuator_loop(actuators, tolerant, fault=CASE1_FAULT, stop=5.0, T_m=50.0):
+    sup = Supervisor(TubeMPC(MPCSettings(horizon=10, T_m=T_m, actuators=actuators)), "oracle", tolerant)
+    return run(sup, AUVPlantModel(disturbance=EQ38), stop, T_m, lambda s: 0.0, fault)
+
+
+def test_rudder_only_mpc_never_commands_the_thrusters_and_loses_the_heading_after_the_fault():
+    """The paper's conventional MPC: rudder alone, no fault response: the stuck rudder turns it away."""
+    df = _actuator_loop("rudder", tolerant=False)
+    assert df["T1"].eq(0.0).all() and df["T2"].eq(0.0).all()
+    e = np.abs(heading_error_deg(df))
+    t = df["time"].to_numpy()
+    assert np.max(e[t < 1.5]) < 1.0          # holds the heading with the rudder while it is healthy
+    assert e[-1] > 10.0                       # and loses it once the rudder sticks (15 deg at 1.5 s)
+
+
+def test_rudder_first_ftmpc_keeps_the_thrusters_idle_in_cruise_and_hands_over_on_the_fault():
+    df = _actuator_loop("rudder_first", tolerant=True)
+    t = df["time"].to_numpy()
+    thrust = (df["T1"].abs() + df["T2"].abs()).to_numpy()
+    assert thrust[(t > 0.5) & (t < 1.5)].mean() < 1.0      # rudder holds the heading before the fault
+    assert thrust[t > 3.0].mean() > 5.0                      # thrusters carry the stuck rudder after it
+    assert np.max(np.abs(heading_error_deg(df))[t > 3.0]) < 0.5
+
+
+def test_rudder_first_uses_the_thrusters_where_the_rudder_has_no_authority():
+    """At rest the rudder makes no moment (its force grows with u^2): a heading error is corrected by
+    T1, T2, and their share falls as the AUV gathers speed. (A larger error saturates the weak rudder
+    at any speed and brings the thrusters in too: the same QP, as much as the error is worth.)"""
+    law = TubeMPC(MPCSettings(horizon=10, T_m=50.0, actuators="rudder_first"))
+    at_rest = law.step(Measurement(0.0, 0, 0, math.radians(0.2), 0.0, 0, 0, 0), 0.0, FaultInfo())
+    law = TubeMPC(MPCSettings(horizon=10, T_m=50.0, actuators="rudder_first"))
+    cruising = law.step(Measurement(0.0, 0, 0, math.radians(0.2), law.u_op, 0, 0, 0), 0.0, FaultInfo())
+    moment = lambda c: abs(c.T1 - c.T2)                       # noqa: E731 - differential thrust
+    assert moment(at_rest) > 1.0
+    assert moment(cruising) < 0.1 * moment(at_rest) and abs(cruising.delta_R_cmd) > abs(at_rest.delta_R_cmd)
+
+
+def test_unknown_actuator_set_is_refused():
+    with pytest.raises(ValueError, match="actuators"):
+        MPCSettings(actuators="thrusters")

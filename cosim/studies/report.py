@@ -69,72 +69,143 @@ def fmt(x, unit="", digits=3):
 
 
 # ---------------------------------------------------------------------------- the claims
-def case1_rows(r: CaseResults) -> list[tuple[str, str, str, str]]:
+LOST_DEG = 10.0
+"""The paper's baseline counts as having lost the heading when |e_psi| exceeds this 5 s after the fault."""
+
+
+def lost_after(df, fault, dt=5.0) -> float:
+    """e_psi [deg] ``dt`` seconds after the fault."""
+    return float(e_psi_deg(df)[int(np.argmin(np.abs(df["time"].to_numpy() - (fault + dt))))])
+
+
+def fe(r: CaseResults, c: str, key: str):
+    """A controller's fault effect (against its fault-free twin) from summary.json; None when absent."""
+    return ((r.summary["controllers"].get(c) or {}).get("fault_effect") or {}).get(key)
+
+
+def yes(ok: bool) -> str:
+    return "**yes**" if ok else "no"
+
+
+def divergence(r: CaseResults, c: str = "mpc") -> str:
+    df, fault = r.traces[c], r.summary["fault_time_s"]
+    return (f"e_psi {lost_after(df, fault, 2.0):.3g} deg 2 s and {lost_after(df, fault, 5.0):.3g} deg 5 s after "
+            f"the fault, {float(e_psi_deg(df)[-1]):.3g} deg at the end")
+
+
+def thrust_window(df, t0, t1) -> float:
+    """mean |T1| + |T2| [N] over t0 <= t <= t1."""
+    t = df["time"].to_numpy()
+    w = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    return float((df["controller.T1"].abs() + df["controller.T2"].abs())[w].mean())
+
+
+def case1_rows(r: CaseResults) -> list[tuple]:
     ft, mpc = r.traces["ftmpc"], r.traces["mpc"]
     fault = r.summary["fault_time_s"]
-    e_ft, e_mpc = e_psi_deg(ft), e_psi_deg(mpc)
+    e_ft = e_psi_deg(ft)
     peak, t_peak = peak_after(ft, e_ft, fault)
-    y_peak, _ = peak_after(ft, ft["plant.y"].to_numpy(), fault)
-    s01 = settle_time(ft, e_ft, fault, 0.1)
     u = at(ft, "plant.u", 5.0)
+    lost = abs(lost_after(mpc, fault)) > LOST_DEG
     return [
-        ("FTMPC peak heading after the fault", "8 deg at about 2.7 s",
-         f"{fmt(peak, 'deg')} at {t_peak:.2f} s", "the stuck rudder is weak against the thrusters (arithmetic below)"),
-        ("FTMPC back to 0 deg", "within about 3 s", f"within 0.1 deg from {fmt(s01, 's')}; never beyond 1 deg",
-         "a 0.03 deg excursion needs no recovery time"),
-        ("FTMPC max y deviation", "0.4 m", fmt(float(np.max(np.abs(ft['plant.y']))), "m"), "same cause"),
-        ("conventional MPC after the fault", "heading diverges",
-         f"steady offset {fmt(float(e_mpc[-1]), 'deg')}, drift {fmt(drift_deg_per_s(mpc, e_mpc), 'deg/s', 2)}",
-         "it still uses T1, T2 by feedback; only its rudder command is wasted"),
+        ("conventional MPC after the fault", "rapidly diverges", divergence(r),
+         yes(lost), "rudder alone, no fault response: the stuck rudder turns it away"),
+        ("FTMPC peak heading after the fault", "8 deg at about 2.7 s", f"{fmt(peak, 'deg')} at {t_peak:.2f} s",
+         yes(abs(peak) > 4.0), "the stuck rudder is weak against the thrusters (arithmetic below)"),
+        ("FTMPC back to the reference", "within about 3 s",
+         f"recovery (|psi - psi_twin| < 0.5 deg) {fmt(fe(r, 'ftmpc', 'recovery_time_s'), 's')}, "
+         f"final e_psi {fmt(float(e_ft[-1]), 'deg')}", yes(abs(float(e_ft[-1])) < 0.5), "-"),
+        ("FTMPC max y deviation", "0.4 m", fmt(float(np.max(np.abs(ft['plant.y']))), "m"),
+         yes(float(np.max(np.abs(ft['plant.y']))) > 0.2), "same cause as the peak"),
         ("FTMPC thrusters after the fault", "T1 saturates (50 N) at 3 s, then about 20 N",
-         f"T1 {fmt(at(ft, 'controller.T1', 5.0), 'N')}, T2 {fmt(at(ft, 'controller.T2', 5.0), 'N')} at 5 s (u = {u:.2f} m/s)",
-         "T1, T2 cancel Y_c and N_c of the stuck rudder: see the arithmetic"),
+         f"T1 {fmt(at(ft, 'controller.T1', 5.0), 'N')}, T2 {fmt(at(ft, 'controller.T2', 5.0), 'N')} at 5 s "
+         f"(u = {u:.2f} m/s)", "no", "T1, T2 cancel Y_c and N_c of the stuck rudder: see the arithmetic"),
     ]
 
 
-def case2_rows(r: CaseResults) -> list[tuple[str, str, str, str]]:
+def case2_rows(r: CaseResults, los: "CaseResults | None" = None) -> list[tuple]:
     ft, mpc = r.traces["ftmpc"], r.traces["mpc"]
-    e_ft, e_mpc = e_psi_deg(ft), e_psi_deg(mpc)
+    fault = r.summary["fault_time_s"]
+    e_ft = e_psi_deg(ft)
     t = ft["time"].to_numpy()
     t_switch = float(t[np.argmax(ft["plant.x"].to_numpy() > 55.0)])
     s1 = settle_time(ft, e_ft, t_switch, 1.0)
     before = t < 9.0
     i_b = int(np.argmax(np.abs(e_ft[before])))
-    return [
-        ("reference switches to -90 deg (x > 55 m)", "about 9 s", f"{t_switch:.2f} s",
+    idle = {c: thrust_window(r.traces[c], 7.5, 9.5) for c in ("ftmpc", "mpc")}
+    rows = [
+        ("conventional MPC after the fault", "-100 deg at 12 s, then diverges",
+         f"e_psi {at_e(mpc, 12.0):.3g} deg at 12 s; " + divergence(r), yes(abs(lost_after(mpc, fault)) > LOST_DEG),
+         "rudder alone, no fault response"),
+        ("thrusters idle before the fault (Fig. 9)", "T1 = T2 = 0 until the fault",
+         f"mean abs T1 + abs T2 over 7.5-9.5 s: FTMPC {idle['ftmpc']:.3g} N, MPC {idle['mpc']:.3g} N",
+         yes(max(idle.values()) < 1.0), "rudder-first: the thrusters are weighted 1e4 while the rudder is healthy"),
+        ("reference switches to -90 deg (x > 55 m)", "about 9 s", f"{t_switch:.2f} s", "no",
          "the paper's timing is inconsistent with Tm = 70 N (arithmetic below)"),
         ("FTMPC converges to -90 deg", "about 17 s (7 s after the fault)",
          f"{fmt(s1, 's')} (within 1 deg; {fmt(None if s1 is None else s1 - t_switch, 's')} after the switch)",
-         "the turn itself is limited by the thrusters' 67 N m, about 0.27 rad/s"),
+         yes(s1 is not None), "the turn is flown on the thrusters' 67 N m, about 0.27 rad/s"),
         ("max heading error in the first 9 s", "-1.5 deg at about 8.5 s",
-         f"{e_ft[before][i_b]:.3g} deg at {t[before][i_b]:.2f} s", "disturbance eq. (40) against a stiff yaw loop"),
-        ("conventional MPC after the fault", "-100 deg at 12 s, then diverges",
-         f"final error {fmt(float(e_mpc[-1]), 'deg')}, drift {fmt(drift_deg_per_s(mpc, e_mpc), 'deg/s', 2)}",
-         "a steady offset, not a divergence (as in case 1)"),
-        ("FTMPC position error", "about 2 m at 12 s, 0 by 17 s",
-         f"{fmt(at(ft, 'guidance.position_error', 12.0), 'm')} at 12 s, final {fmt(float(ft['guidance.position_error'].iloc[-1]), 'm')}",
-         "heading control has no cross-track feedback: the turn's overshoot past x = 55 m stays"),
+         f"{e_ft[before][i_b]:.3g} deg at {t[before][i_b]:.2f} s", "no", "disturbance eq. (40) against a stiff yaw loop"),
+        ("FTMPC position error, eq. (39)", "about 2 m at 12 s, 0 by 17 s",
+         f"{fmt(at(ft, 'guidance.position_error', 12.0), 'm')} at 12 s, final "
+         f"{fmt(float(ft['guidance.position_error'].iloc[-1]), 'm')}", "no",
+         "a heading rule has no cross-track feedback: the turn's overshoot past x = 55 m stays"),
     ]
+    if los is not None and "ftmpc" in los.traces:
+        lf = los.traces["ftmpc"]
+        rows.append(("FTMPC position error, LOS along eq. (39)'s path (variant)", "0 by 17 s",
+                     f"{fmt(at(lf, 'guidance.position_error', 12.0), 'm')} at 12 s, "
+                     f"{fmt(at(lf, 'guidance.position_error', 17.0), 'm')} at 17 s, final "
+                     f"{fmt(float(lf['guidance.position_error'].iloc[-1]), 'm')}",
+                     yes(float(lf['guidance.position_error'].iloc[-1]) < 1.0),
+                     "`case2_los.toml`: the line x = 55 m followed by LOS after the switch"))
+    return rows
 
 
-def case3_rows(r: CaseResults) -> list[tuple[str, str, str, str]]:
+def at_e(df, t: float) -> float:
+    return float(e_psi_deg(df)[int(np.argmin(np.abs(df["time"].to_numpy() - t)))])
+
+
+def case3_rows(r: CaseResults) -> list[tuple]:
     c = r.summary["controllers"]
-    mpc_e = e_psi_deg(r.traces["mpc"])
+    fault = r.summary["fault_time_s"]
+    mpc = r.traces["mpc"]
     return [
+        ("conventional MPC", "fails to keep stable control", divergence(r) + f"; final position error "
+         f"{fmt(c['mpc']['final_position_error_m'], 'm')}", yes(abs(lost_after(mpc, fault)) > LOST_DEG),
+         "rudder alone, no fault response"),
         ("max position error FTMPC vs BFTC", "9.8 m vs 16.7 m",
-         f"{fmt(c['ftmpc']['max_position_error_m'], 'm')} vs {fmt(c['bftc']['max_position_error_m'], 'm')} "
-         f"(MPC {fmt(c['mpc']['max_position_error_m'], 'm')})",
-         "set by the Z path's 140 deg corners, flown at the thrusters' limit by all three"),
-        ("conventional MPC", "fails to keep stable control",
-         f"final heading error {fmt(float(mpc_e[-1]), 'deg')}, final position error "
-         f"{fmt(c['mpc']['final_position_error_m'], 'm')}", "LOS feedback on position absorbs its heading offset"),
+         f"{fmt(c['ftmpc']['max_position_error_m'], 'm')} vs {fmt(c['bftc']['max_position_error_m'], 'm')}",
+         yes(c['ftmpc']['max_position_error_m'] < c['bftc']['max_position_error_m']),
+         "set by the Z path's 140 deg corners, flown at the thrusters' limit"),
         ("mean iteration time MPC / FTMPC / BFTC", "34.26 / 30.30 / 8.35 ms",
-         " / ".join(fmt(c[k]["solve_time_mean_ms"], "", 3) for k in ("mpc", "ftmpc", "bftc")) + " ms",
+         " / ".join(fmt(c[k]["solve_time_mean_ms"], "", 3) for k in ("mpc", "ftmpc", "bftc")) + " ms", "no",
          "condensed QP with move blocking and DAQP, vs. an NLP per sample in the paper"),
         ("mean cost MPC / FTMPC", "3.19e5 / 2.45e5",
-         f"{c['mpc']['cost_mean']:.3g} / {c['ftmpc']['cost_mean']:.3g}",
+         f"{fmt(c['mpc']['cost_mean'])} / {fmt(c['ftmpc']['cost_mean'])} (BFTC: none, n/a)",
+         yes(c['mpc']['cost_mean'] > c['ftmpc']['cost_mean']),
          "our weights (Bryson's rule) are not the paper's, which it does not give"),
     ]
+
+
+def fault_effect_table(r: CaseResults) -> str:
+    """Per controller: the fault's effect against the controller's own fault-free twin."""
+    out = ["| controller | max abs(psi - psi_twin) | recovery (< 0.5 deg, stays) | steady offset (last 2 s) | "
+           "max position deviation |", "|---|---|---|---|---|"]
+    for c, m in r.summary["controllers"].items():
+        f = m.get("fault_effect") or {}
+        out.append(f"| {m['label']} | {fmt(f.get('max_heading_deviation_deg'), 'deg')} | "
+                   f"{fmt(f.get('recovery_time_s'), 's')} | {fmt(f.get('steady_offset_deg'), 'deg')} | "
+                   f"{fmt(f.get('max_position_deviation_m'), 'm')} |")
+    return "\n".join(out)
+
+
+def smaller_effect(r: CaseResults) -> bool:
+    """FTMPC's max heading deviation from its twin below both MPCs'."""
+    ft = fe(r, "ftmpc", "max_heading_deviation_deg")
+    others = [fe(r, c, "max_heading_deviation_deg") for c in ("mpc", "mpc_all") if c in r.summary["controllers"]]
+    return ft is not None and all(o is not None and ft < o for o in others)
 
 
 def arithmetic() -> str:
@@ -193,8 +264,10 @@ def rudder_sensitivity() -> str:
             "|---|---|---|---|---|---|"]
     for k in RUDDER_SCALES:
         p = TABLE1.with_values(Y_uud=TABLE1.Y_uud * k, N_uud=TABLE1.N_uud * k)
-        for label, tolerant in (("FTMPC", True), ("MPC", False)):
-            sup = Supervisor(TubeMPC(MPCSettings(horizon=10, T_m=50.0), params=p), "detect", tolerant)
+        for label, tolerant, actuators in (("FTMPC", True, "rudder_first"), ("MPC", False, "rudder"),
+                                           ("MPC (all actuators)", False, "all")):
+            sup = Supervisor(TubeMPC(MPCSettings(horizon=10, T_m=50.0, actuators=actuators), params=p), "detect",
+                             tolerant)
             df = run(sup, AUVPlantModel(params=p, disturbance=eq38), 10.0, 50.0, lambda s: 0.0,
                      StuckRudder(1.5, math.radians(15.0)))
             e = heading_error_deg(df)
@@ -206,12 +279,12 @@ def rudder_sensitivity() -> str:
 
 # ---------------------------------------------------------------------------- the document
 def table(rows) -> str:
-    out = ["| claim | paper | ours | why they differ |", "|---|---|---|---|"]
-    out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    out = ["| claim | paper | ours | reproduces | why they differ |", "|---|---|---|---|---|"]
+    out += [f"| {a} | {b} | {c} | {v} | {d} |" for a, b, c, v, d in rows]
     return "\n".join(out)
 
 
-def document(results: dict[str, dict[str, CaseResults]]) -> str:
+def document(results: dict[str, dict[str, CaseResults]], los: "CaseResults | None" = None) -> str:
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     parts = [f"""# Reproduction: the paper's section 4 against our runs
 
@@ -221,17 +294,35 @@ CSV files; re-run the command to regenerate this page. "oracle" is the paper's a
 controller knows the fault at once, `--fault-info oracle`); "detect" is our default (the
 rudder-angle residual detector, `docs/ftmpc.md`).
 
+The compared controllers (`[controllers.*]` of every case, all FTMPC.fmu but BFTC):
+
+* **MPC**, the paper's conventional MPC: the same tube MPC with no fault response and no
+  auxiliary thrusters (`fault_tolerant = false`, `actuators = "rudder"`: T3 = Tm, rudder only).
+* **FTMPC**, rudder-first (`actuators = "rudder_first"`): in healthy cruise the rudder holds the
+  heading and T1, T2 stay idle (weighted 1e4 times more than otherwise); where the rudder has too
+  little authority (from rest, at low speed: its force grows with u^2) the same QP brings them
+  in; once the fault is known they take over (Theta_f = [T1, T2], eq. 11).
+* **MPC (all actuators)**, ours: the fault-unaware MPC over T1, T2 and the rudder
+  (`actuators = "all"`), which limits the damage through T1, T2 by feedback alone.
+* **BFTC** (case 3): the backstepping FTC of the paper's ref. [4].
+
+"Fault effect" is measured against each controller's fault-free twin (the same system with the
+fault events removed; `summary.json`'s `fault_effect`), so reference steps and the disturbance do
+not enter it; in case 2 the twin turns at another time (its x = 55 m comes at another time), so
+its max deviation there includes the shifted turn.
+
 Model and parameters: Table 1 as printed plus Prestero's REMUS 100 values for what the paper
 omits (`docs/model.md`). Weights: Bryson's rule, not tuned to the paper's figures.
 """]
-    builders = {"case1": case1_rows, "case2": case2_rows, "case3": case3_rows}
+    builders = {"case1": case1_rows, "case2": lambda r: case2_rows(r, los), "case3": case3_rows}
     titles = {"case1": "Case 1 (section 4.1): fixed heading, rudder stuck at 15 deg at 1.5 s",
               "case2": "Case 2 (section 4.2): heading change 0 -> -90 deg, rudder stuck at -10 deg at 9.5 s",
               "case3": "Case 3 (section 4.3): Z-shaped path, rudder stuck at 10 deg at 20 s"}
     for case, build in builders.items():
         parts.append(f"## {titles[case]}\n")
         for mode in MODES:
-            parts.append(f"**{mode}**\n\n{table(build(results[mode][case]))}\n")
+            parts.append(f"**{mode}**\n\n{table(build(results[mode][case]))}\n\n"
+                         f"Fault effect ({mode}):\n\n{fault_effect_table(results[mode][case])}\n")
     parts.append("## The arithmetic behind the differences\n\n" + arithmetic() + "\n")
     parts.append("""## Sensitivity: a stronger rudder (not the paper's model)
 
@@ -241,21 +332,32 @@ with the same code the FMUs bundle; the controller's model is given the same par
 
 """ + rudder_sensitivity() + """
 
-At 2.26 times Prestero's coefficients (what the paper's thrust figure implies) the conventional
-MPC's offset grows but it still does not diverge; at 5 times, the stuck rudder's side force
-drives a sway whose Munk moment `(m22 - m11) u v` the saturated thrusters cannot balance, and
-both controllers lose the heading: past that point no allocation of T1, T2 can help.
+The rudder-only MPC loses the heading at every scale (nothing else can steer); FTMPC and the
+all-actuator MPC hold it until the stuck rudder's side force drives a sway whose Munk moment
+`(m22 - m11) u v` the saturated thrusters cannot balance (5 times Prestero's coefficients).
 """)
-    parts.append("""## What reproduces and what does not
+    o = results["oracle"]
+    lost = {c: abs(lost_after(o[c].traces["mpc"], o[c].summary["fault_time_s"])) for c in o}
+    ends = {c: abs(float(e_psi_deg(o[c].traces["ftmpc"])[-1])) for c in o}
+    parts.append(f"""## What reproduces and what does not (oracle)
 
-* Reproduced qualitatively: FTMPC holds or regains the reference after a rudder-stuck fault in
-  all three cases, with the thrusters taking over the stuck rudder's force; the conventional MPC
-  ends with a larger heading error in every case (a test asserts both, `tests/test_cases_e2e.py`).
-* Not reproduced: the size of the fault's effect (8 deg, 0.4 m, saturated thrusters in case 1),
-  the conventional MPC's divergence, case 3's ranking of FTMPC over BFTC, and the paper's
-  timeline in case 2. The first three follow from the rudder coefficients the paper does not give
-  (with Prestero's values the stuck rudder is weak); the last from the paper's own parameters.
+* The conventional MPC loses the heading after the fault (|e_psi| 5 s after it above {LOST_DEG:g} deg):
+  case 1 {yes(lost['case1'] > LOST_DEG)} ({lost['case1']:.3g} deg), case 2 {yes(lost['case2'] > LOST_DEG)}
+  ({lost['case2']:.3g} deg), case 3 {yes(lost['case3'] > LOST_DEG)} ({lost['case3']:.3g} deg).
+* FTMPC recovers (final |e_psi| below 0.5 deg): case 1 {yes(ends['case1'] < 0.5)} ({ends['case1']:.3g} deg),
+  case 2 {yes(ends['case2'] < 0.5)} ({ends['case2']:.3g} deg), case 3 {yes(ends['case3'] < 0.5)} ({ends['case3']:.3g} deg).
+* FTMPC's fault effect (max |psi - psi_twin|) is smaller than both MPCs': case 1
+  {yes(smaller_effect(o['case1']))}, case 2 {yes(smaller_effect(o['case2']))}, case 3 {yes(smaller_effect(o['case3']))}.
+* Not reproduced: the size of FTMPC's own excursion (8 deg, 0.4 m, saturated thrusters in case 1)
+  and the paper's timeline in case 2: the first follows from the rudder coefficients the paper
+  does not give (with Prestero's values the stuck rudder is weak), the second from the paper's own
+  parameters (arithmetic above). Case 2's position error returns to 0 only with the LOS variant
+  (a heading rule has no cross-track feedback).
+* Honest finding of ours: the fault-unaware MPC over all actuators already limits the damage to
+  an offset below 1 deg, because T1, T2 act by feedback; the paper's baseline does not have them.
 * Faster than the paper: our iteration time is far below the 10 ms sampling period.
+
+Tests asserting these claims: `tests/test_cases_e2e.py`.
 """)
     return "\n".join(parts)
 
@@ -264,9 +366,14 @@ def readme_table(results: dict[str, dict[str, CaseResults]]) -> str:
     o = {c: results["oracle"][c] for c in ("case1", "case2", "case3")}
     c1, c3 = o["case1"].summary["controllers"], o["case3"].summary["controllers"]
     c2 = o["case2"].summary["controllers"]
+    f1 = o["case1"].summary["fault_time_s"]
     rows = [
+        ("case1 conventional MPC (rudder only) after the fault", "diverges",
+         f"{lost_after(o['case1'].traces['mpc'], f1, 5.0):.3g} deg 5 s after, {fmt(c1['mpc']['final_heading_error_deg'], 'deg')} at 10 s"),
         ("case1 FTMPC peak heading after the fault", "8 deg", fmt(c1["ftmpc"]["max_abs_heading_error_after_fault_deg"], "deg")),
-        ("case1 conventional MPC", "diverges", f"steady {fmt(c1['mpc']['final_heading_error_deg'], 'deg')}"),
+        ("case1 fault effect FTMPC / MPC / MPC (all actuators)", "-",
+         " / ".join(fmt(fe(o["case1"], k, "max_heading_deviation_deg"), "", 3) for k in ("ftmpc", "mpc", "mpc_all")) + " deg"),
+        ("case2 conventional MPC 12 s", "-100 deg", fmt(at_e(o["case2"].traces["mpc"], 12.0), "deg")),
         ("case2 FTMPC final heading error", "0 deg", fmt(c2["ftmpc"]["final_heading_error_deg"], "deg")),
         ("case3 max position error FTMPC / BFTC", "9.8 / 16.7 m",
          f"{fmt(c3['ftmpc']['max_position_error_m'])} / {fmt(c3['bftc']['max_position_error_m'])} m"),
@@ -295,9 +402,15 @@ def main(argv=None) -> int:
                     results[mode][case] = read_results(case, folder)
                 else:
                     print(f"running {case} with --fault-info {mode} ...", file=sys.stderr)
-                    results[mode][case] = run_case(case, folder, fault_info=mode)
+                    results[mode][case] = run_case(case, folder, fault_info=mode, plots=True)
+        folder = base / "oracle" / "case2_los"
+        if args.source:
+            los = read_results("case2_los", folder) if (folder / "summary.json").exists() else None
+        else:
+            print("running case2_los (FTMPC) with --fault-info oracle ...", file=sys.stderr)
+            los = run_case("case2_los", folder, fault_info="oracle", controllers=["ftmpc"], plots=True)
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(document(results))
+        args.out.write_text(document(results, los))
         print(f"wrote {args.out}")
         print()
         print(readme_table(results))
