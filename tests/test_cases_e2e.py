@@ -52,8 +52,51 @@ def test_ftmpc_settles_to_the_reference_after_the_fault(results):
 @all_cases
 def test_conventional_mpc_ends_with_a_larger_heading_error(results):
     e_ft = np.abs(heading_error_deg(results.traces["ftmpc"])[-200:]).mean()
-    e_mpc = np.abs(heading_error_deg(results.traces["mpc"])[-200:]).mean()
-    assert e_mpc > 5 * e_ft
+    for c in ("mpc", "mpc_all"):
+        e_mpc = np.abs(heading_error_deg(results.traces[c])[-200:]).mean()
+        assert e_mpc > 5 * e_ft, c
+
+
+def _at(df, t):
+    return int(np.argmin(np.abs(df["time"].to_numpy() - t)))
+
+
+@all_cases
+def test_papers_mpc_loses_the_heading_after_the_fault(results):
+    """Section 4: the conventional MPC (rudder only, no fault response) "rapidly diverges" (case 1),
+    "-100 deg at 12 s and continued to diverge" (case 2), "fails to maintain stable control" (case 3)."""
+    fault = results.summary["fault_time_s"]
+    mpc = results.traces["mpc"]
+    assert abs(heading_error_deg(mpc).iloc[_at(mpc, fault + 5.0)]) > 10.0
+    assert results.summary["controllers"]["mpc"]["fault_effect"]["recovery_time_s"] is None
+
+
+@all_cases
+def test_ftmpc_recovers_and_its_fault_effect_is_smaller_than_both_mpcs(results):
+    c = results.summary["controllers"]
+    assert abs(heading_error_deg(results.traces["ftmpc"]).iloc[-1]) < 0.5
+    assert c["ftmpc"]["fault_effect"]["recovery_time_s"] is not None
+    assert abs(c["ftmpc"]["fault_effect"]["steady_offset_deg"]) < 0.5
+    for other in ("mpc", "mpc_all"):
+        assert (c["ftmpc"]["fault_effect"]["max_heading_deviation_deg"]
+                < c[other]["fault_effect"]["max_heading_deviation_deg"]), other
+
+
+@pytest.mark.parametrize("results", [CASE_PARAMS["case2"]], indirect=True)
+def test_case2_rudder_holds_the_heading_before_the_fault_with_idle_thrusters(results):
+    """Fig. 9: T1 = T2 = 0 before the fault; the rudder alone holds the pre-fault heading."""
+    for c in ("ftmpc", "mpc"):
+        df = results.traces[c]
+        t = df["time"].to_numpy()
+        w = (t >= 7.5) & (t <= 9.5)
+        assert (df["controller.T1"].abs() + df["controller.T2"].abs())[w].mean() < 1.0, c
+        assert np.max(np.abs(heading_error_deg(df)[w])) < 1.0, c
+
+
+@all_cases
+def test_fault_free_twins_are_written(results):
+    assert {f"{c}.csv" for c in results.summary["controllers"]} <= {p.name for p in (results.folder / "twin").iterdir()}
+    assert results.summary["fault_free_twin"] is True
 
 
 @pytest.mark.parametrize("results", [CASE_PARAMS["case3"]], indirect=True)

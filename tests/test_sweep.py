@@ -8,6 +8,7 @@ import pytest
 
 from cosim.engine.loop import run_system
 from cosim.engine.system import validate_system
+from cosim.engine.twin import fault_free
 from cosim.hosting.variables import describe
 from cosim.studies import metrics, sweep
 
@@ -77,12 +78,16 @@ def test_sweep_on_two_workers_gives_the_masters_results_run_by_run(small):
     for run in sweep.expand(spec):
         system, fault_t = sweep.make_system(spec.case, run)
         system = validate_system(system, {f.name: describe(f.fmu) for f in system.fmus})
-        expected = metrics.controller_metrics(run_system(system, run["coupling"]), fault_t)
+        df_run = run_system(system, run["coupling"])
+        expected = metrics.controller_metrics(df_run, fault_t)
+        expected["fault_effect"] = metrics.fault_effect(df_run, run_system(fault_free(system), run["coupling"]),
+                                                        fault_t)
         stored = json.loads((result.out_dir / "runs" / f"{run['key']}.json").read_text())
         assert comparable(stored["metrics"]) == comparable(expected), run
         row = df[df["key"] == run["key"]].iloc[0]
-        assert row["max_heading_error_deg"] == expected["max_abs_heading_error_after_fault_deg"]
-        assert bool(row["recovered"]) == (expected["heading_settling_time_after_fault_s"] is not None)
+        fe = expected["fault_effect"]                          # recovery is judged against the fault-free twin
+        assert row["max_heading_error_deg"] == fe["max_heading_deviation_deg"]
+        assert bool(row["recovered"]) == (fe["recovery_time_s"] is not None)
 
 
 def test_sweep_outputs_table_and_figures(small):
