@@ -95,7 +95,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 console.bar = None
         return run
 
-    twin_one = None if args.no_twin else runner(lambda c: fault_free(systems[c]))
+    run_twin = runner(lambda c: fault_free(systems[c]))
+
+    def twin_one(c: str, bar):
+        if fault_free(systems[c]) is systems[c]:
+            return None       # no fault events: the run is its own twin
+        return run_twin(c, bar)
+
+    if args.no_twin:
+        twin_one = None
     return write_runs(case, chosen, systems, runner(systems.__getitem__), out_dir, coupling=coupling,
                       fault_info=args.fault_info, plots=not args.no_plots, quiet=args.quiet, twin_one=twin_one)
 

@@ -21,7 +21,8 @@ def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, ou
 
     ``twin_one(controller, progress_bar_or_None) -> DataFrame`` runs the controller's fault-free twin
     (:func:`cosim.engine.twin.fault_free`); its CSV goes to ``out_dir/twin/<controller>.csv``, and
-    summary.json's ``fault_effect`` and the heading figure use it. None: no twin.
+    summary.json's ``fault_effect`` and the heading figure use it; it returns None when the system has
+    no fault events (the run is then its own twin and no twin CSV is written). None: no twin.
 
     Shared by ``python -m cosim.master`` and ``python -m cosim.libcosim``. Returns the exit status: 0, 1 on a failed run
     (an exception in ``failures``, or any other error, reported in one line), 130 on Ctrl-C.
@@ -55,9 +56,13 @@ def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, ou
                 results[c].to_csv(tmp / f"{c}.csv", index=False)
                 if twin_one is not None:
                     current = f"{c}, fault-free twin"
-                    twins[c] = with_bar(twin_one, c, " twin")
+                    twin = with_bar(twin_one, c, " twin")
+                    if twin is None:      # no fault events: the run is its own twin, nothing to write
+                        twins[c] = results[c]
+                        continue
+                    twins[c] = twin
                     (tmp / "twin").mkdir(exist_ok=True)
-                    twins[c].to_csv(tmp / "twin" / f"{c}.csv", index=False)
+                    twin.to_csv(tmp / "twin" / f"{c}.csv", index=False)
             current = None
             summary = metrics.summarize(case, results, fault_time, coupling=coupling,
                                         fault_info=fault_info, labels=labels, twins=twins)
