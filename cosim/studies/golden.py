@@ -2,6 +2,7 @@
 
 ``python -m cosim.golden``            runs the cases and compares with the committed tables
 ``python -m cosim.golden --update``   regenerates them on purpose (after a deliberate change)
+``--from DIR``                       takes the runs from DIR/<case>/ instead (the case's own fault_info)
 
 CI compares the end-to-end runs against these tables (tests/test_cases_e2e.py), so any change
 that alters the trajectories is noticed. Tolerances (``TOLERANCE``) are loose enough for
@@ -74,11 +75,18 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.golden", description=__doc__.splitlines()[0])
     parser.add_argument("cases", nargs="*", default=list(CASES), help="cases (default: all)")
     parser.add_argument("--update", action="store_true", help="rewrite the committed tables")
+    parser.add_argument("--from", dest="source", type=Path, default=None,
+                        help="use the runs already in DIR/<case>/ (a master run with the case's own fault_info, "
+                             "e.g. python -m cosim.report --keep K writes them to K/detect/) instead of running")
     args = parser.parse_args(argv)
     failed = 0
     for case in args.cases:
-        with tempfile.TemporaryDirectory() as tmp:
-            res = run_case(case, Path(tmp) / case)
+        if args.source is not None:
+            from cosim.studies.runs import read_results
+            res = read_results(case, args.source / case)
+        else:
+            with tempfile.TemporaryDirectory() as tmp:
+                res = run_case(case, Path(tmp) / case)
         if args.update:
             GOLDEN_DIR.mkdir(exist_ok=True)
             sample(res.traces).to_csv(golden_path(case), index=False, float_format="%.10g")

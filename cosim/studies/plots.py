@@ -70,7 +70,9 @@ def make_figures(results: Mapping[str, "object"], out_dir: Path, fault_time: Opt
     figures = figures or {}
     out_dir = Path(out_dir)
     written: list[Path] = []
-    first = next(iter(results.values()))
+    # the reference is drawn from the fault-tolerant run when there is one (a run that loses the
+    # heading drifts back over a position-triggered switch and its reference with it)
+    first = results.get("ftmpc", next(iter(results.values())))
 
     twins = twins or {}
 
