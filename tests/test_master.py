@@ -251,3 +251,16 @@ def test_case_system_puts_the_chosen_controller_into_the_controller_instance(tmp
     assert system.fmu("controller").fmu == test_fmus["Gain"]
     assert system.fmu("controller").parameters == {"k": 2.0, "fail_at": 0.05, "offset": 1.0}
     assert build_system(case, "good", validate=False).fmu("controller").parameters == {"k": 3.0}
+
+
+def test_no_twin_leaves_the_fault_effect_null_and_a_fault_free_system_is_its_own_twin(tmp_path, test_fmus):
+    case = write_case(tmp_path, test_fmus, events=[ev(0.03, "override", 100.0, model="controller")])
+    for flags, expected in ((["--no-twin"], None), ([], {"max_heading_deviation_deg": None, "recovery_time_s": None,
+                                                         "steady_offset_deg": None,
+                                                         "max_position_deviation_m": None})):
+        out = tmp_path / f"out{len(flags)}"
+        assert main([str(case), "--controllers", "good", "--out", str(out), "--no-plots", "--quiet", *flags]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["controllers"]["good"]["fault_effect"] == expected   # the tiny system has no psi, x, y
+        assert summary["fault_free_twin"] is (expected is not None)
+        assert not (out / "twin").exists()                                  # no fault events: nothing extra run
