@@ -192,5 +192,5 @@ def test_shipped_specs_are_valid():
     small = sweep.expand(sweep.load_spec("case1_alpha"))
     envelope = sweep.expand(sweep.load_spec("envelope"))
     assert 4 <= len(small) <= 10 < len(envelope)
-    assert {r["controller"] for r in envelope} == {"ftmpc", "mpc", "bftc"}
+    assert {r["controller"] for r in envelope} == {"ftmpc", "mpc", "mpc_all", "bftc"}
     assert {r["fault_info"] for r in envelope} == {"oracle", "detect"}
