@@ -177,8 +177,8 @@ def case3_rows(r: CaseResults) -> list[tuple]:
          "rudder alone, no fault response"),
         ("max position error FTMPC vs BFTC", "9.8 m vs 16.7 m",
          f"{fmt(c['ftmpc']['max_position_error_m'], 'm')} vs {fmt(c['bftc']['max_position_error_m'], 'm')}",
-         yes(c['ftmpc']['max_position_error_m'] < c['bftc']['max_position_error_m']),
-         "set by the Z path's 140 deg corners, flown at the thrusters' limit"),
+         yes(c['ftmpc']['max_position_error_m'] < 0.9 * c['bftc']['max_position_error_m']),
+         "set by the Z path's 140 deg corners, flown at the thrusters' limit by both (a ranking needs 10 %)"),
         ("mean iteration time MPC / FTMPC / BFTC", "34.26 / 30.30 / 8.35 ms",
          " / ".join(fmt(c[k]["solve_time_mean_ms"], "", 3) for k in ("mpc", "ftmpc", "bftc")) + " ms", "no",
          "condensed QP with move blocking and DAQP, vs. an NLP per sample in the paper"),
@@ -347,14 +347,22 @@ all-actuator MPC hold it until the stuck rudder's side force drives a sway whose
 * FTMPC recovers (final |e_psi| below 0.5 deg): case 1 {yes(ends['case1'] < 0.5)} ({ends['case1']:.3g} deg),
   case 2 {yes(ends['case2'] < 0.5)} ({ends['case2']:.3g} deg), case 3 {yes(ends['case3'] < 0.5)} ({ends['case3']:.3g} deg).
 * FTMPC's fault effect (max |psi - psi_twin|) is smaller than both MPCs': case 1
-  {yes(smaller_effect(o['case1']))}, case 2 {yes(smaller_effect(o['case2']))}, case 3 {yes(smaller_effect(o['case3']))}.
+  {yes(smaller_effect(o['case1']))}, case 2 {yes(smaller_effect(o['case2']))}, case 3 {yes(smaller_effect(o['case3']))}. Smaller than the
+  paper's MPC's in all three; in case 3 the fault comes in an LOS corner that FTMPC and the
+  all-actuator MPC both fly on saturated thrusters, so the peak is set by the shifted corner
+  ({fmt(fe(o['case3'], 'ftmpc', 'max_heading_deviation_deg'), 'deg')} vs
+  {fmt(fe(o['case3'], 'mpc_all', 'max_heading_deviation_deg'), 'deg')}); FTMPC's steady offset is the smaller one in every
+  case ({", ".join(fmt(fe(o[c], 'ftmpc', 'steady_offset_deg'), 'deg') for c in o)} vs the all-actuator MPC's
+  {", ".join(fmt(fe(o[c], 'mpc_all', 'steady_offset_deg'), 'deg') for c in o)}).
 * Not reproduced: the size of FTMPC's own excursion (8 deg, 0.4 m, saturated thrusters in case 1)
   and the paper's timeline in case 2: the first follows from the rudder coefficients the paper
   does not give (with Prestero's values the stuck rudder is weak), the second from the paper's own
   parameters (arithmetic above). Case 2's position error returns to 0 only with the LOS variant
   (a heading rule has no cross-track feedback).
 * Honest finding of ours: the fault-unaware MPC over all actuators already limits the damage to
-  an offset below 1 deg, because T1, T2 act by feedback; the paper's baseline does not have them.
+  a steady offset of {", ".join(fmt(fe(o[c], 'mpc_all', 'steady_offset_deg'), 'deg') for c in o)} (cases 1-3),
+  because T1, T2 act by feedback; the paper's baseline does not have them. It never returns
+  within 0.5 deg of its twin in cases 2 and 3; FTMPC does.
 * Faster than the paper: our iteration time is far below the 10 ms sampling period.
 
 Tests asserting these claims: `tests/test_cases_e2e.py`.
