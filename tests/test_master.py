@@ -253,6 +253,17 @@ def test_case_system_puts_the_chosen_controller_into_the_controller_instance(tmp
     assert build_system(case, "good", validate=False).fmu("controller").parameters == {"k": 3.0}
 
 
+def test_a_run_reports_its_timing_beside_its_results(test_fmus):
+    df = run_system(chain(test_fmus))
+    timing = df.attrs["run"]
+    n_steps = len(df) - 1
+    assert set(timing.do_step_s) == {"source", "gain"}
+    assert all(len(v) == n_steps and min(v) > 0 for v in timing.do_step_s.values())
+    assert timing.simulated_s == pytest.approx(df["time"].iloc[-1])
+    assert 0 < timing.master_s < timing.loop_s and timing.startup_s > 0
+    assert timing.real_time_factor == pytest.approx(timing.simulated_s / timing.loop_s)
+
+
 def test_no_twin_leaves_the_fault_effect_null_and_a_fault_free_system_is_its_own_twin(tmp_path, test_fmus):
     case = write_case(tmp_path, test_fmus, events=[ev(0.03, "override", 100.0, model="controller")])
     for flags, expected in ((["--no-twin"], None), ([], {"max_heading_deviation_deg": None, "recovery_time_s": None,

@@ -27,9 +27,21 @@ Algorithm, on fmpy's FMU2Slave through :class:`cosim.hosting.instance.FmuInstanc
 A failed FMU call stops the run with a :class:`RunError` naming the instance, the time and the
 FMU's own message; FMU log messages go to ``on_log`` as they arrive; the FMUs are freed and
 their extracted folders removed whatever happens.
+
+Ctrl-C: a pythonfmu FMU runs its Python code in our interpreter, so Python's default SIGINT
+handler would raise KeyboardInterrupt *inside* an FMU callback, where pythonfmu turns it into a
+fatal FMU error (a crash report, exit 1). While it runs in the main thread, :func:`run_system`
+therefore replaces the default handler with one that only records the request
+(:class:`DeferredInterrupt`); the loop checks it between FMI calls and raises KeyboardInterrupt
+from its own code, after the FMUs were left at a step boundary. A second Ctrl-C raises at once
+(for an FMU that hangs); a fatal FMU error after a request is reported as the interrupt it is.
+The previous handler is restored when the run ends.
 """
 from __future__ import annotations
 
+import signal
+import threading
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
@@ -39,11 +51,68 @@ from cosim.engine.system import System, validate_system
 from cosim.hosting.instance import FmuError, FmuInstance, LogMessage
 from cosim.hosting.variables import start_value
 
-__all__ = ["RunError", "Modifiers", "run_system"]
+__all__ = ["RunError", "Modifiers", "DeferredInterrupt", "run_system"]
 
 
 class RunError(RuntimeError):
     """A co-simulation run failed (an FMU call returned an error)."""
+
+
+class DeferredInterrupt:
+    """Context manager: Ctrl-C (SIGINT) is recorded, not raised, until :meth:`check` is called.
+
+    Installed only in the main thread and only over Python's default handler (a caller's own
+    handler, or SIGINT ignored, is left alone). A second SIGINT raises KeyboardInterrupt at once.
+    On leaving, the previous handler is restored; a request not yet acted on is raised then.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt if Ctrl-C was pressed since the context was entered."""
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> "DeferredInterrupt":
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+        if exc_type is None and self.requested:
+            raise KeyboardInterrupt
+        return False
+
+
+@dataclass(frozen=True)
+class RunTiming:
+    """Wall-clock figures of one run (``DataFrame.attrs["run"]`` of :func:`run_system`'s result)."""
+
+    startup_s: float                      # instantiation, checks and FMI initialisation
+    loop_s: float                         # the stepping loop
+    simulated_s: float
+    do_step_s: dict[str, list[float]]     # each instance's doStep wall times, one per step
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second of the stepping loop (start-up excluded)."""
+        return self.simulated_s / self.loop_s if self.loop_s > 0 else float("inf")
+
+    @property
+    def master_s(self) -> float:
+        """The loop's time outside the FMUs' doStep: the master's own work plus every get and set."""
+        return self.loop_s - sum(sum(v) for v in self.do_step_s.values())
 
 
 @dataclass
@@ -83,12 +152,20 @@ def run_system(system: System, coupling: Optional[str] = None,
     Returns
     -------
     DataFrame with columns ``time`` and ``<instance>.<variable>`` (every output), N + 1 rows.
-    """
-    import pandas as pd
 
+    Ctrl-C during the run raises KeyboardInterrupt from the loop, never from inside an FMU (see the module doc).
+    """
     coupling = coupling or system.coupling
     if coupling not in COUPLINGS:
         raise ValueError(f"coupling {coupling!r} is not one of {', '.join(COUPLINGS)}")
+    with DeferredInterrupt() as interrupt:
+        return _run(system, coupling, on_log, progress, interrupt)
+
+
+def _run(system: System, coupling: str, on_log, progress, interrupt: DeferredInterrupt):
+    import pandas as pd
+
+    begun = time.perf_counter()
     h, n_steps = system.step, system.n_steps
     instances: dict[str, FmuInstance] = {}
     where = {"instance": None, "t": 0.0}
@@ -96,6 +173,7 @@ def run_system(system: System, coupling: Optional[str] = None,
         for f in system.fmus:
             where["instance"] = f.name
             instances[f.name] = FmuInstance(f.fmu, f.name, on_log=on_log)
+            interrupt.check()
         system = validate_system(system, {n: i.variables for n, i in instances.items()})
         order = [f.name for f in system.fmus]
         out_names = {n: instances[n].names("output") for n in order}
@@ -161,34 +239,69 @@ def run_system(system: System, coupling: Optional[str] = None,
             read(name)
         record(0.0)
 
-        # ---- stepping
+        # ---- stepping, on prepared readers and writers (value references and buffers resolved once)
+        started = time.perf_counter()
+        position = {n: {v: i for i, v in enumerate(out_names[n])} for n in order}
+        values = {n: [outputs[n][v] for v in out_names[n]] for n in order}
+        plans = {}
+        for name in order:
+            sources = [(dst, src, position[src][src_var]) for dst, src, src_var in connected[name]]
+            held = [(var, value) for var, value in base[name].items() if var not in init_only[name]]
+            names = [d for d, _, _ in sources] + [v for v, _ in held]
+            plans[name] = (sources, held, names, instances[name].writer(names), instances[name].reader(out_names[name]))
+        active = modifiers.active
+        step_time = {name: [] for name in order}
+        clock = time.perf_counter
+
+        def set_inputs(name: str) -> None:
+            sources, held, names, write, _ = plans[name]
+            new = [values[src][i] for _, src, i in sources] + [value for _, value in held]
+            if active:
+                for j, var in enumerate(names):
+                    modifier = active.get((name, var))
+                    if modifier is not None:
+                        new[j] = modifier[1] if modifier[0] == "override" else new[j] + modifier[1]
+            write(new)
+
+        def step(name: str, t: float) -> None:
+            where["instance"] = name
+            t0 = clock()
+            instances[name].do_step(t, h)
+            step_time[name].append(clock() - t0)
+
         for n in range(n_steps):
+            interrupt.check()
             t = n * h
             where["t"] = t
             while k < len(events) and apply_step(events[k].time, h) <= n:
                 modifiers.apply(events[k])
                 k += 1
             if coupling == "jacobi":
-                values = {name: inputs_of(name) for name in order}
                 for name in order:
                     where["instance"] = name
-                    instances[name].set(values[name])
+                    set_inputs(name)
+                for name in order:
+                    step(name, t)
                 for name in order:
                     where["instance"] = name
-                    instances[name].do_step(t, h)
-                for name in order:
-                    read(name)
+                    values[name] = plans[name][4]()
             else:
                 for name in order:
                     where["instance"] = name
-                    instances[name].set(inputs_of(name))
-                    instances[name].do_step(t, h)
-                    read(name)
-            record((n + 1) * h)
+                    set_inputs(name)
+                    step(name, t)
+                    values[name] = plans[name][4]()
+            rows.append([(n + 1) * h] + [x for name in order for x in values[name]])
             if progress is not None:
                 progress(1)
-        return pd.DataFrame(rows, columns=columns)
+        loop_s = time.perf_counter() - started
+        df = pd.DataFrame(rows, columns=columns)
+        df.attrs["run"] = RunTiming(startup_s=started - begun, loop_s=loop_s, simulated_s=n_steps * h,
+                                    do_step_s={name: step_time[name] for name in order})
+        return df
     except FmuError as exc:
+        if interrupt.requested:   # a second Ctrl-C inside an FMU callback: an interrupt, not a failure
+            raise KeyboardInterrupt from None
         message = str(exc)
         if "at t =" not in message:
             message += f" (at t = {where['t']:.6g} s)"

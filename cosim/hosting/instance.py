@@ -25,7 +25,8 @@ the heap's state, hence an abort in some runs only, after the results were writt
 unloaded by ``dlclose`` runs the two in the other order and is safe, but the first pythonfmu
 library loaded in a process can never be unloaded (it defines GNU-unique symbols), so it is
 always still there at exit. Our FMUs guard against it themselves (``fmu_common.runtime``); for
-any other pythonfmu FMU, :meth:`FmuInstance.close` calls the library's
+any other pythonfmu FMU, :meth:`FmuInstance.close` calls the library's (through
+``fmu_common.runtime``, the one module that knows pythonfmu's binaries)
 ``finalizePythonInterpreter`` after freeing the instance, which empties the guard while it is
 alive, and an ``atexit`` hook does the same for every pythonfmu library still loaded (e.g. by
 libcosim); an emptied guard makes both exit-time destructors no-ops. See docs/hosting.md.
@@ -33,9 +34,7 @@ libcosim); an emptied guard makes both exit-time destructors no-ops. See docs/ho
 from __future__ import annotations
 
 import atexit
-import ctypes
 import itertools
-import os
 import shutil
 import sys
 import threading
@@ -43,17 +42,14 @@ import weakref
 from ctypes import byref, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Optional
+from typing import Any, Callable, Iterable, Optional, Sequence
 
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2ValueReference)
+
+from fmu_common.runtime import release_pythonfmu_guard, release_pythonfmu_guards
 
 # Import the installed pythonfmu before any FMU is loaded: a pythonfmu FMU loaded in-process imports
 # `pythonfmu` from its own resources/ (deleted on close) when it is not imported yet, and every later
@@ -64,6 +60,12 @@ except ImportError:  # pragma: no cover - FMUs can be run without pythonfmu inst
     pass
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+_API_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
+_CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
+
+
+def _status(code: int) -> str:
+    return _STATUS[code] if 0 <= code < len(_STATUS) else str(code)
 
 # componentEnvironment id -> FmuInstance, for the one logger FMPy's proxy calls (see the module doc)
 _BY_ENV: "weakref.WeakValueDictionary[int, FmuInstance]" = weakref.WeakValueDictionary()
@@ -85,55 +87,7 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
         pass
 
 
-def _release_pythonfmu_state(lib) -> bool:
-    """Empty a pythonfmu binary's static interpreter guard (see the module doc); False if not pythonfmu's."""
-    fn = getattr(lib, "finalizePythonInterpreter", None)
-    if fn is None:
-        return False
-    fn.restype, fn.argtypes = None, []
-    fn()
-    return True
-
-
-def loaded_fmu_libraries() -> list[str]:
-    """Paths of the FMU binaries (``.../binaries/linux64/*.so``) mapped into this process (Linux)."""
-    try:
-        with open("/proc/self/maps") as fh:
-            lines = fh.readlines()
-    except OSError:
-        return []
-    paths = []
-    for line in lines:
-        parts = line.split(None, 5)
-        if len(parts) == 6 and "/binaries/linux64/" in parts[5]:
-            path = parts[5].strip()
-            path = path[:-len(" (deleted)")] if path.endswith(" (deleted)") else path
-            if path.endswith(".so") and path not in paths:
-                paths.append(path)
-    return paths
-
-
-def release_pythonfmu_runtimes() -> int:
-    """Empty the interpreter guard of every pythonfmu library still loaded; return how many.
-
-    Safe while instances still exist (each keeps its own reference to the guard) and in a process
-    whose interpreter was started by the host (the guard then never finalizes Python).
-    """
-    count = 0
-    mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_LAZY", 1)
-    for path in loaded_fmu_libraries():
-        try:
-            lib = ctypes.CDLL(path, mode=mode)   # the loaded library itself (no new load), even if deleted
-        except OSError:
-            continue
-        try:
-            count += _release_pythonfmu_state(lib)
-        except Exception:  # noqa: BLE001 - best effort at exit
-            pass
-    return count
-
-
-atexit.register(release_pythonfmu_runtimes)
+atexit.register(release_pythonfmu_guards)
 
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 _ALLOCATE = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -197,7 +151,14 @@ class FmuInstance:
             self._on_log(msg)
 
     def _recent_errors(self) -> str:
+        """The FMU's own reason for the last failure: the first line of its last error message that is
+        not pythonfmu's generic wrapper (``Fatal py exception encountered: ...``)."""
         errors = [m.message for m in self.messages if m.status in ("ERROR", "FATAL", "DISCARD")]
+        for message in reversed(errors):
+            lines = [ln.strip() for ln in message.strip().splitlines() if ln.strip()]
+            reasons = [ln for ln in lines if not ln.startswith("Fatal py exception encountered")]
+            if reasons:
+                return "; FMU said: " + reasons[0]
         return ("; FMU said: " + errors[-1].strip().splitlines()[0]) if errors else ""
 
     def _call(self, what: str, fn: Callable, *args):
@@ -254,6 +215,89 @@ class FmuInstance:
             out.update(zip(group, vals))
         return {n: out[n] for n in names}
 
+    # ------------------------------------------------------------------ prepared access (the master's hot path)
+    def reader(self, names: Sequence[str]) -> Callable[[], list]:
+        """A function that returns the current values of ``names``, in that order.
+
+        Value references are resolved and the ctypes buffers allocated once; each call is one raw
+        ``fmi2Get<Type>`` per type (Strings through fmpy's ``getString``) (fmpy's ``getReal`` builds both arrays on every call, which
+        was most of the master's own time per step).
+        """
+        groups = self._groups(names)
+        calls = []
+        for kind, (refs, slots) in groups.items():
+            if kind == "String":
+                calls.append((kind, None, refs, 0, None, slots))
+                continue
+            fn = self.slave._functions[f"fmi2Get{_API_TYPE[kind]}"]
+            vr = (fmi2ValueReference * len(refs))(*refs)
+            buf = (_CTYPE[kind] * len(refs))()
+            calls.append((kind, fn, vr, len(refs), buf, slots))
+        out: list = [None] * len(names)
+        component = self.slave.component
+
+        def read() -> list:
+            for kind, fn, vr, n, buf, slots in calls:
+                if fn is None:
+                    strings = self._call("getString", self.slave.getString, vr)
+                    for slot, x in zip(slots, strings):
+                        out[slot] = x.decode() if isinstance(x, bytes) else x
+                    continue
+                status = fn(component, vr, n, buf)
+                if status > 1:
+                    raise FmuError(f"{self.name}: fmi2Get{_API_TYPE[kind]} failed (status {_status(status)})"
+                                   f"{self._recent_errors()}")
+                if kind == "Boolean":
+                    for i, slot in enumerate(slots):
+                        out[slot] = bool(buf[i])
+                else:
+                    for i, slot in enumerate(slots):
+                        out[slot] = buf[i]
+            return list(out)
+
+        return read
+
+    def writer(self, names: Sequence[str]) -> Callable[[Sequence[Any]], None]:
+        """A function that sets ``names`` to the values it is given (same order), prepared like :meth:`reader`.
+
+        Strings are set through fmpy's ``setString`` (they are not on the master's hot path).
+        """
+        groups = self._groups(names)
+        calls = []
+        for kind, (refs, slots) in groups.items():
+            if kind == "String":
+                calls.append((kind, None, refs, 0, None, slots))
+                continue
+            fn = self.slave._functions[f"fmi2Set{_API_TYPE[kind]}"]
+            vr = (fmi2ValueReference * len(refs))(*refs)
+            calls.append((kind, fn, vr, len(refs), (_CTYPE[kind] * len(refs))(), slots))
+        component = self.slave.component
+
+        def write(values: Sequence[Any]) -> None:
+            for kind, fn, vr, n, buf, slots in calls:
+                if fn is None:
+                    self._call("setString", self.slave.setString, vr, [str(values[i]) for i in slots])
+                    continue
+                for i, slot in enumerate(slots):
+                    buf[i] = values[slot]
+                status = fn(component, vr, n, buf)
+                if status > 1:
+                    raise FmuError(f"{self.name}: fmi2Set{_API_TYPE[kind]} failed (status {_status(status)})"
+                                   f"{self._recent_errors()}")
+
+        return write
+
+    def _groups(self, names: Sequence[str]) -> dict[str, tuple[list[int], list[int]]]:
+        """{FMI type: (value references, positions in ``names``)}."""
+        groups: dict[str, tuple[list[int], list[int]]] = {}
+        for slot, name in enumerate(names):
+            v = self.variable(name)
+            kind = "Integer" if v.type == "Enumeration" else v.type
+            refs, slots = groups.setdefault(kind, ([], []))
+            refs.append(v.valueReference)
+            slots.append(slot)
+        return groups
+
     # ------------------------------------------------------------------ life cycle
     def initialize(self, start_time: float = 0.0, stop_time: Optional[float] = None,
                    parameters: Optional[dict[str, Any]] = None, inputs: Optional[dict[str, Any]] = None) -> None:
@@ -298,7 +342,7 @@ class FmuInstance:
                 pass
             try:   # FMU2Slave.freeInstance, with the pythonfmu guard emptied before the library goes
                 self.slave.fmi2FreeInstance(self.slave.component)
-                _release_pythonfmu_state(self.slave.dll)
+                release_pythonfmu_guard(self.slave.dll)
             except Exception:  # noqa: BLE001
                 pass
             try:

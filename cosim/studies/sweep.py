@@ -17,7 +17,7 @@ Spec format::
 
     [grid]                          # optional: axis -> list of values (or {start, stop, num}); Cartesian product
     controller = ["ftmpc", "mpc", "bftc"]
-    alpha_deg = {start = -30, stop = 30, num = 7}
+    rudder_stuck_angle_deg = {start = -30, stop = 30, num = 7}
 
     [random]                        # optional: n draws with a seed, crossed with the grid
     n = 20
@@ -33,14 +33,18 @@ Axes (defaults from the base case where it has them):
     fault_info         oracle | detect                              (default: the base case's)
     fault_type         none | rudder_stuck | rudder_stuck_at_current | T1_effectiveness | T2_effectiveness,
                        or several joined by "+" (e.g. "T1_effectiveness+rudder_stuck")
-    alpha_deg          stuck angle [deg] for rudder_stuck            (default: the base case's)
+    rudder_stuck_angle_deg  the fault's rudder_stuck_angle in degrees, within eq. (6)'s range
+                       (rudder_stuck only; default: the base case's [fault])
     fault_time         [s]                                           (default: the base case's)
     effectiveness      in [0, 1] for the T*_effectiveness faults     (default 0: dead)
     disturbance_scale  factor on the plant's dist_*_amp              (default 1; the controllers'
                        d_bar_* stay those of the base case: they are the design bound)
 
+Each run's fault is a :class:`cosim.config.fault.Fault` made from its axes (so a value the
+fault cannot take, such as an angle past the rudder's range, is refused when the spec is
+expanded, before anything runs), and gives the plant's and the controller's oracle events.
 Axes that do not apply to a run's fault type are dropped from it (set to None), so e.g. a grid
-of alpha x fault_type does not repeat the thruster runs once per alpha.
+of angle x fault_type does not repeat the thruster runs once per alpha.
 
 Execution: a ``distributed.LocalCluster`` with one single-threaded worker process per core (a
 pythonfmu FMU runs its Python code in the host's interpreter, so two FMU runs never share a
@@ -69,16 +73,21 @@ import time
 import traceback
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Optional, Sequence
+from typing import Any, Iterable, Literal, Mapping, Optional, Sequence, Union
+
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, StrictFloat
 
 from cosim import COSIM_DIR
-from cosim.config.case import CONTROLLER_INSTANCE, Case, ControllerConfig, load_case
-from cosim.config.errors import CaseError, ScenarioError
+from auv_model.parameters import TABLE1
+from cosim.config.case import CONTROLLER_INSTANCE, COUPLINGS, Case, ControllerConfig, load_case, read_toml
+from cosim.config.schema import check, problems_text
+from cosim.config.errors import ConfigError, SweepError
+from cosim.config.fault import PLANT, Fault
 from cosim.config.scenario import parse_scenario
 from cosim.engine.system import System, build_system
 
-__all__ = ["SweepError", "Spec", "load_spec", "expand", "make_system", "run_point", "run_sweep", "FmuFiles",
-           "load_results", "SWEEPS_DIR", "main"]
+__all__ = ["SweepError", "ClusterError", "Spec", "load_spec", "expand", "make_system", "run_point", "run_sweep",
+           "FmuFiles", "check_workers", "check_worker_fmus", "use_fmu_build", "load_results", "SWEEPS_DIR", "main"]
 
 SWEEPS_DIR = COSIM_DIR / "sweeps"
 CONTROLLERS = {
@@ -90,9 +99,12 @@ CONTROLLERS = {
 }
 FAULT_INFO = ("oracle", "detect")
 FAULT_COMPONENTS = ("rudder_stuck", "rudder_stuck_at_current", "T1_effectiveness", "T2_effectiveness")
-AXES = ("controller", "fault_info", "fault_type", "alpha_deg", "fault_time", "effectiveness", "disturbance_scale")
-_NUMERIC = ("alpha_deg", "fault_time", "effectiveness", "disturbance_scale")
-_TOP_KEYS = {"description", "base_case", "stop_time", "coupling", "fixed", "grid", "random"}
+AXES = ("controller", "fault_info", "fault_type", "rudder_stuck_angle_deg", "fault_time", "effectiveness",
+        "disturbance_scale")
+_NUMERIC = ("rudder_stuck_angle_deg", "fault_time", "effectiveness", "disturbance_scale")
+_RANGES = {"rudder_stuck_angle_deg": (round(math.degrees(TABLE1.delta_R_min), 9), round(math.degrees(TABLE1.delta_R_max), 9)),
+           "fault_time": (0.0, math.inf), "effectiveness": (0.0, 1.0), "disturbance_scale": (0.0, math.inf)}
+"""Each numeric axis's range: the fault's (cosim.config.fault, eq. 6) or a physical one."""
 _TIMING = ("solve_time_mean_ms", "solve_time_median_ms", "solve_time_p99_ms")
 """Metrics that are wall-clock measurements (differ between any two runs)."""
 RESULT_COLUMNS = ("key", "ok", "error", *AXES, "recovered", "recovery_time_s", "max_heading_error_deg",
@@ -100,10 +112,6 @@ RESULT_COLUMNS = ("key", "ok", "error", *AXES, "recovered", "recovery_time_s", "
 """``recovered``, ``recovery_time_s``, ``max_heading_error_deg`` (max |psi - psi_twin|), ``steady_offset_deg`` and
 ``max_position_deviation_m`` are the run's fault effect against its fault-free twin
 (:func:`cosim.studies.metrics.fault_effect`); ``controllable`` is None for a controller it does not apply to."""
-
-
-class SweepError(ValueError):
-    """A sweep spec is malformed."""
 
 
 # ====================================================================== the spec
@@ -123,6 +131,42 @@ class Spec:
         return self.path.stem if self.path else "sweep"
 
 
+AxisName = Literal[AXES]
+AxisValue = Union[StrictStr, StrictFloat, StrictInt]
+
+
+class _Range(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    start: float = Field(allow_inf_nan=False)
+    stop: float = Field(allow_inf_nan=False)
+    num: StrictInt = Field(ge=1)
+
+
+class _Uniform(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    min: float = Field(allow_inf_nan=False)
+    max: float = Field(allow_inf_nan=False)
+
+
+class _Random(BaseModel):
+    """``[random]``: ``n`` draws with ``seed``; every other key is an axis (``{min, max}`` or a list)."""
+    model_config = ConfigDict(extra="allow")
+    n: StrictInt = Field(ge=1, description="number of draws")
+    seed: StrictInt = 0
+
+
+class SweepFile(BaseModel):
+    """A sweep spec's form (see the module doc)."""
+    model_config = ConfigDict(extra="forbid")
+    description: StrictStr = ""
+    base_case: StrictStr
+    stop_time: Optional[float] = Field(None, gt=0, allow_inf_nan=False)
+    coupling: Optional[Literal[COUPLINGS]] = None
+    fixed: dict[AxisName, AxisValue] = {}
+    grid: dict[AxisName, Union[list[AxisValue], _Range]] = {}
+    random: Optional[_Random] = None
+
+
 def _fault_components(fault_type: str) -> list[str]:
     if fault_type == "none":
         return []
@@ -134,142 +178,123 @@ def _fault_components(fault_type: str) -> list[str]:
     return parts
 
 
-def _check_value(axis: str, value: Any, where: str) -> Any:
+def _check_value(axis: str, value: Any) -> Any:
+    """The axis value as the run uses it; SweepError (without location) when it cannot be one."""
     if axis == "controller":
         if value not in CONTROLLERS:
-            raise SweepError(f"{where}: controller {value!r} is not one of {', '.join(CONTROLLERS)}")
+            raise SweepError(f"controller {value!r} is not one of {', '.join(CONTROLLERS)}")
     elif axis == "fault_info":
         if value not in FAULT_INFO:
-            raise SweepError(f"{where}: fault_info {value!r} is not one of {', '.join(FAULT_INFO)}")
+            raise SweepError(f"fault_info {value!r} is not one of {', '.join(FAULT_INFO)}")
     elif axis == "fault_type":
         if not isinstance(value, str):
-            raise SweepError(f"{where}: fault_type must be a string, not {value!r}")
+            raise SweepError(f"fault_type must be a string, not {value!r}")
         _fault_components(value)
     elif axis in _NUMERIC:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise SweepError(f"{where}: {axis} = {value!r} must be a finite number")
-        if axis in ("fault_time", "disturbance_scale") and value < 0:
-            raise SweepError(f"{where}: {axis} = {value!r} must be >= 0")
+            raise SweepError(f"{axis} = {value!r} must be a finite number")
         value = float(value)
+        lo, hi = _RANGES.get(axis, (-math.inf, math.inf))
+        if not lo <= value <= hi:
+            raise SweepError(f"{axis} = {value!r} is outside [{lo:.6g}, {hi:.6g}]")
     return value
 
 
-def _axis_values(axis: str, raw: Any, where: str) -> list:
-    if isinstance(raw, dict):
-        if set(raw) != {"start", "stop", "num"}:
-            raise SweepError(f"{where}: a range is {{start = .., stop = .., num = ..}}, got keys {sorted(raw)}")
-        num = raw["num"]
-        if not isinstance(num, int) or isinstance(num, bool) or num < 1:
-            raise SweepError(f"{where}: num = {num!r} must be an integer >= 1")
-        a, b = float(raw["start"]), float(raw["stop"])
-        raw = [a + (b - a) * i / (num - 1) for i in range(num)] if num > 1 else [a]
+def _values(axis: str, raw: Any, at: str, problems: list[str]) -> list:
+    if isinstance(raw, _Range):
+        raw = ([raw.start + (raw.stop - raw.start) * i / (raw.num - 1) for i in range(raw.num)]
+               if raw.num > 1 else [raw.start])
     if not isinstance(raw, list) or not raw:
-        raise SweepError(f"{where}: must be a non-empty list of values (or a range {{start, stop, num}})")
-    return [_check_value(axis, v, where) for v in raw]
+        problems.append(f"{at}: must be a non-empty list of values (or a range {{start, stop, num}})")
+        return []
+    out = []
+    for v in raw:
+        try:
+            out.append(_check_value(axis, v))
+        except SweepError as exc:
+            problems.append(f"{at}: {exc}")
+    return out
 
 
 def load_spec(path: str | Path) -> Spec:
-    """Read and check a spec; ``path`` is a file or the name of one in ``cosim/sweeps``."""
-    import tomllib
+    """Read and check a spec; ``path`` is a file or the name of one in ``cosim/sweeps``.
 
+    Raises :class:`SweepError` listing every problem with its section and key.
+    """
     path = Path(path)
     if not path.exists() and (SWEEPS_DIR / f"{path}.toml").exists():
         path = SWEEPS_DIR / f"{path}.toml"
-    if not path.exists():
+    if not path.is_file():
         known = ", ".join(sorted(p.stem for p in SWEEPS_DIR.glob("*.toml")))
-        raise SweepError(f"sweep spec {path} does not exist (specs in cosim/sweeps: {known})")
+        raise SweepError(f"sweep spec {path} {'is not a file' if path.exists() else 'does not exist'} "
+                         f"(specs in cosim/sweeps: {known})")
     where = path.name
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{where}: not valid TOML: {exc}") from None
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise SweepError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(sorted(_TOP_KEYS))}")
-    if "base_case" not in data or not isinstance(data["base_case"], str):
-        raise SweepError(f"{where}: 'base_case' (a case name or a path to a case .toml) is required")
-    base = data["base_case"]
-    rel = (path.parent / base)
+    form = check(SweepFile, read_toml(path, SweepError), where, SweepError)
+    base = form.base_case
+    rel = path.parent / base
     try:
         case = load_case(rel if base.endswith(".toml") and rel.exists() else base)
-    except (CaseError, ScenarioError) as exc:
+    except ConfigError as exc:
         raise SweepError(f"{where}: base_case {base!r}: {exc}") from None
-    stop = data.get("stop_time", case.stop_time)
-    if isinstance(stop, bool) or not isinstance(stop, (int, float)) or not stop > 0:
-        raise SweepError(f"{where}: stop_time = {stop!r} must be a number > 0")
+    problems: list[str] = []
+    stop = case.stop_time if form.stop_time is None else form.stop_time
     n = round(stop / case.step)
     if abs(n * case.step - stop) > 1e-9 * max(1.0, stop):
-        raise SweepError(f"{where}: stop_time {stop} s is not a whole number of the case's steps ({case.step} s)")
-    coupling = data.get("coupling", case.coupling)
-    from cosim.config.case import COUPLINGS
-    if coupling not in COUPLINGS:
-        raise SweepError(f"{where}: coupling {coupling!r} is not one of {', '.join(COUPLINGS)}")
-
-    def table(key):
-        value = data.get(key, {})
-        if not isinstance(value, dict):
-            raise SweepError(f"{where}: [{key}] must be a table")
-        return value
-
+        problems.append(f"stop_time {stop} s is not a whole number of the case's steps ({case.step} s)")
     fixed = {}
-    for axis, value in table("fixed").items():
-        if axis not in AXES:
-            raise SweepError(f"{where}: [fixed]: unknown axis {axis!r}; axes: {', '.join(AXES)}")
-        fixed[axis] = _check_value(axis, value, f"{where}: [fixed] {axis}")
-    grid = {}
-    for axis, values in table("grid").items():
-        if axis not in AXES:
-            raise SweepError(f"{where}: [grid]: unknown axis {axis!r}; axes: {', '.join(AXES)}")
-        grid[axis] = _axis_values(axis, values, f"{where}: [grid] {axis}")
-    rnd = dict(table("random"))
-    random = {}
-    if rnd:
-        n_draws, seed = rnd.pop("n", None), rnd.pop("seed", 0)
-        if not isinstance(n_draws, int) or isinstance(n_draws, bool) or n_draws < 1:
-            raise SweepError(f"{where}: [random] needs n = <number of draws >= 1>")
-        if not isinstance(seed, int) or isinstance(seed, bool):
-            raise SweepError(f"{where}: [random] seed = {seed!r} must be an integer")
+    for axis, value in form.fixed.items():
+        try:
+            fixed[axis] = _check_value(axis, value)
+        except SweepError as exc:
+            problems.append(f"[fixed] {axis}: {exc}")
+    grid = {axis: _values(axis, raw, f"[grid] {axis}", problems) for axis, raw in form.grid.items()}
+    random: dict[str, Any] = {}
+    if form.random is not None:
         axes = {}
-        for axis, dist in rnd.items():
-            at = f"{where}: [random] {axis}"
+        for axis, dist in (form.random.model_extra or {}).items():
+            at = f"[random] {axis}"
             if axis not in AXES:
-                raise SweepError(f"{at}: unknown axis; axes: {', '.join(AXES)}")
-            if axis in grid:
-                raise SweepError(f"{at}: the axis is also in [grid]")
-            if isinstance(dist, dict):
+                problems.append(f"{at}: unknown axis; axes: {', '.join(AXES)}")
+            elif axis in grid:
+                problems.append(f"{at}: the axis is also in [grid]")
+            elif isinstance(dist, dict):
                 if set(dist) != {"min", "max"} or axis not in _NUMERIC:
-                    raise SweepError(f"{at}: a numeric axis is drawn from {{min = .., max = ..}}; "
-                                     f"any axis from a list of choices")
-                lo, hi = (_check_value(axis, dist[k], at) for k in ("min", "max"))
+                    problems.append(f"{at}: a numeric axis is drawn from {{min = .., max = ..}}; "
+                                    f"any axis from a list of choices")
+                    continue
+                try:
+                    lo, hi = (_check_value(axis, dist[k]) for k in ("min", "max"))
+                except SweepError as exc:
+                    problems.append(f"{at}: {exc}")
+                    continue
                 if lo > hi:
-                    raise SweepError(f"{at}: min {lo} > max {hi}")
+                    problems.append(f"{at}: min {lo} > max {hi}")
                 axes[axis] = ("uniform", lo, hi)
             else:
-                axes[axis] = ("choice", _axis_values(axis, dist, at))
-        random = {"n": n_draws, "seed": seed, "axes": axes}
+                axes[axis] = ("choice", _values(axis, dist, at, problems))
+        random = {"n": form.random.n, "seed": form.random.seed, "axes": axes}
     overlap = sorted(set(fixed) & (set(grid) | set(random.get("axes", {}))))
     if overlap:
-        raise SweepError(f"{where}: axis(es) {overlap} are both fixed and varied")
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise SweepError(f"{where}: 'description' must be a string")
-    return Spec(path, description, case, float(stop), coupling, fixed, grid, random)
+        problems.append(f"axis(es) {overlap} are both fixed and varied")
+    if problems:
+        raise SweepError(problems_text(where, problems))
+    return Spec(path, form.description, case, float(stop), form.coupling or case.coupling, fixed, grid, random)
 
 
 def _base_defaults(case: Case) -> dict[str, Any]:
-    """The axis values the base case itself has."""
-    from cosim.studies import metrics
+    """The axis values the base case itself has (from its ``[fault]``)."""
     ctrl_params = case.fmus.get(CONTROLLER_INSTANCE, {}).get("parameters", {})
     d: dict[str, Any] = {"controller": "ftmpc", "fault_info": ctrl_params.get("fault_info", "detect"),
-                         "fault_type": "none", "alpha_deg": None, "fault_time": metrics.fault_time(case),
+                         "fault_type": "none", "rudder_stuck_angle_deg": None, "fault_time": None,
                          "effectiveness": 0.0, "disturbance_scale": 1.0}
-    if case.scenario is not None:
-        angles = [e.value for e in case.scenario.events if e.model == "plant"
-                  and e.variable == "rudder_stuck_angle" and e.action == "override"]
-        if case.scenario.first_time("plant", "rudder_stuck", True) is not None:
-            d["fault_type"] = "rudder_stuck"
-        if angles:
-            d["alpha_deg"] = round(math.degrees(float(angles[0])), 9)
+    if case.fault is not None:
+        d["fault_type"] = "+".join(case.fault.components)
+        d["fault_time"] = case.fault.time
+        if case.fault.rudder_stuck_angle is not None:
+            d["rudder_stuck_angle_deg"] = round(math.degrees(case.fault.rudder_stuck_angle), 9)
+        thrusters = [e for e in (case.fault.T1_effectiveness, case.fault.T2_effectiveness) if e is not None]
+        if thrusters:
+            d["effectiveness"] = thrusters[0]
     return d
 
 
@@ -278,9 +303,10 @@ def _normalise(spec: Spec, point: Mapping[str, Any]) -> dict[str, Any]:
     p = dict(point)
     parts = _fault_components(p["fault_type"])
     if "rudder_stuck" not in parts:
-        p["alpha_deg"] = None
-    elif p["alpha_deg"] is None:
-        raise SweepError(f"{spec.name}: fault_type {p['fault_type']!r} needs alpha_deg (the base case has none)")
+        p["rudder_stuck_angle_deg"] = None
+    elif p["rudder_stuck_angle_deg"] is None:
+        raise SweepError(f"{spec.name}: fault_type {p['fault_type']!r} needs rudder_stuck_angle_deg "
+                         f"(the base case has none)")
     if not any(c.endswith("_effectiveness") for c in parts):
         p["effectiveness"] = None
     if not parts:
@@ -292,6 +318,8 @@ def _normalise(spec: Spec, point: Mapping[str, Any]) -> dict[str, Any]:
             p[k] = float(round(float(p[k]), 9))
     run = {"case": spec.case.name, "stop_time": spec.stop_time, "coupling": spec.coupling}
     run.update({k: p[k] for k in AXES})
+    if parts:
+        run_fault(run)  # a run whose fault cannot happen (e.g. an angle beyond the rudder's range) fails here
     return run
 
 
@@ -333,44 +361,46 @@ def expand(spec: Spec) -> list[dict[str, Any]]:
 
 
 # ====================================================================== one run
-def _scenario_events(run: Mapping[str, Any]) -> list[dict[str, Any]]:
-    t = run["fault_time"]
-    events = []
-    for part in _fault_components(run["fault_type"]):
+def run_fault(run: Mapping[str, Any]) -> Optional[Fault]:
+    """The run's fault, from its axes (None for ``fault_type = "none"``); SweepError if it cannot happen."""
+    parts = _fault_components(run["fault_type"])
+    if not parts:
+        return None
+    fields: dict[str, Any] = {"time": run["fault_time"]}
+    for part in parts:
         if part == "rudder_stuck":
-            a = math.radians(run["alpha_deg"])
-            events += [{"time": t, "model": "plant", "variable": "rudder_stuck_angle", "value": a},
-                       {"time": t, "model": "plant", "variable": "rudder_stuck", "value": True},
-                       {"time": t, "model": CONTROLLER_INSTANCE, "variable": "fault_rudder_angle", "value": a},
-                       {"time": t, "model": CONTROLLER_INSTANCE, "variable": "fault_rudder_stuck", "value": True}]
+            fields["rudder_stuck_angle"] = math.radians(run["rudder_stuck_angle_deg"])
         elif part == "rudder_stuck_at_current":
-            events += [{"time": t, "model": "plant", "variable": "rudder_stuck_at_current", "value": True},
-                       {"time": t, "model": CONTROLLER_INSTANCE, "variable": "fault_rudder_stuck_at_current",
-                        "value": True}]
+            fields["rudder_stuck_at_current"] = True
         else:
-            e = run["effectiveness"]
-            events += [{"time": t, "model": "plant", "variable": part, "value": e},
-                       {"time": t, "model": CONTROLLER_INSTANCE, "variable": f"fault_{part}", "value": e}]
-    return events
+            fields[part] = run["effectiveness"]
+    try:
+        return Fault(**fields)
+    except ValueError as exc:
+        detail = "; ".join(e["msg"] for e in exc.errors(include_url=False)) if hasattr(exc, "errors") else str(exc)
+        raise SweepError(f"run {run_label(run)}: the fault cannot happen: {detail}") from None
+
+
+def run_label(run: Mapping[str, Any]) -> str:
+    return " ".join(f"{k}={run[k]}" for k in AXES if run.get(k) is not None)
 
 
 def make_case(case: Case, run: Mapping[str, Any]) -> Case:
-    """The base case with the run's stop time, disturbance scale, fault scenario and controller."""
+    """The base case with the run's stop time, disturbance scale, fault and controller."""
     fmus = copy.deepcopy(case.fmus)
     scale = run["disturbance_scale"]
     plant = fmus.get("plant", {}).get("parameters", {})
     for ch in ("X", "Y", "N"):
         if f"dist_{ch}_amp" in plant:
             plant[f"dist_{ch}_amp"] = float(plant[f"dist_{ch}_amp"]) * scale
-    events = _scenario_events(run)
-    description = f"sweep run: {run['fault_type']} at {run['fault_time']} s"
-    scenario = (parse_scenario({"description": description, "defaults": {"action": "override"}, "events": events,
-                                "end": run["stop_time"]}, None) if events else None)
+    fault = run_fault(run)
+    scenario = (parse_scenario({"description": f"sweep run: {fault.describe()}", "events": fault.events(
+        PLANT, CONTROLLER_INSTANCE), "end": run["stop_time"]}, None) if fault else None)
     controllers = dict(case.controllers)
     name = run["controller"]
     if name not in controllers:
         controllers[name] = CONTROLLERS[name]
-    return replace(case, fmus=fmus, scenario=scenario, stop_time=float(run["stop_time"]),
+    return replace(case, fmus=fmus, scenario=scenario, fault=fault, stop_time=float(run["stop_time"]),
                    coupling=run["coupling"], controllers=controllers)
 
 
@@ -435,13 +465,185 @@ def _worker_fmu_dir(plugin_name: str) -> Optional[Path]:
     return plugin.directory
 
 
+_LOADED_BUILD: dict[str, Optional[str]] = {"digest": None}
+"""The FMU build (plugin digest) whose Python code this worker process has imported."""
+
+
+def _bundled_module_names(fmu_dir: Path) -> set[str]:
+    """Top-level names of the Python code the FMUs in ``fmu_dir`` bring: the bundled packages and each
+    FMU's slave script (``resources/slavemodule.txt``)."""
+    import zipfile
+
+    from cosim.fmus.builder import BUNDLED_PACKAGES
+
+    names = set(BUNDLED_PACKAGES)
+    for fmu in Path(fmu_dir).glob("*.fmu"):
+        try:
+            with zipfile.ZipFile(fmu) as zf:
+                names.add(zf.read("resources/slavemodule.txt").decode().strip())
+        except (OSError, KeyError, zipfile.BadZipFile):
+            continue
+    return names
+
+
+def use_fmu_build(digest: str, fmu_dir: Path) -> int:
+    """Make the next FMU instance in this process run the code of the build ``digest`` (in ``fmu_dir``).
+
+    A pythonfmu FMU imports its slave script and packages by name from its ``resources/``, and Python
+    caches modules by name: a long-lived worker that ran an earlier build (or imported the installed
+    ``auv_model``/``fmu_*`` packages) would step the new FMUs with the old code. When the build changes,
+    the modules of the bundled names are dropped from ``sys.modules`` so the new FMUs import their own.
+    Returns how many modules were dropped. Call only while no FMU instance is alive in the process
+    (a sweep worker runs one task at a time).
+    """
+    if _LOADED_BUILD["digest"] == digest:
+        return 0
+    names = _bundled_module_names(fmu_dir)
+    stale = [m for m in sys.modules if m.split(".")[0] in names]
+    for m in stale:
+        del sys.modules[m]
+    _LOADED_BUILD["digest"] = digest
+    return len(stale)
+
+
 def _dask_task(run, system, fault_t, plugin_name, keep_trace):
-    """What each Dask task executes: find the worker's FMU copies, then :func:`run_point`."""
+    """What each Dask task executes: find the worker's FMU copies, use their code, then :func:`run_point`."""
     try:
         fmu_dir = _worker_fmu_dir(plugin_name)
+        use_fmu_build(plugin_name, fmu_dir)
     except Exception as exc:  # noqa: BLE001
         return {**run, "ok": False, "error": f"{type(exc).__name__}: {exc}", "metrics": {}, "elapsed_s": 0.0}
     return run_point(run, system, fault_t, fmu_dir, keep_trace)
+
+
+# ====================================================================== checking the workers
+class ClusterError(RuntimeError):
+    """The cluster cannot run the sweep (a worker lacks something, no worker, or no progress in time)."""
+
+
+WORKER_MODULES = ("cosim.studies.sweep", "fmpy", "numpy", "scipy", "pandas", "casadi")
+"""What a worker must import: the task code and what the FMUs' Python code needs."""
+
+
+def _environment_probe():
+    """The function :func:`check_workers` runs on every worker (and on the client, for comparison).
+
+    It is made here, as a local function, so that cloudpickle ships it by value: a worker that cannot
+    import ``cosim`` can still run it and say so (a function of this module would fail to unpickle).
+    """
+    def probe(modules=WORKER_MODULES):
+        import hashlib
+        import importlib
+        import importlib.metadata
+        import importlib.util
+        import os
+        import sys
+        from pathlib import Path
+
+        report = {"python": sys.version.split()[0], "missing": [], "version": None, "code": None}
+        for name in modules:
+            try:
+                importlib.import_module(name)
+            except BaseException as exc:  # noqa: BLE001 - anything that stops an import is a finding
+                report["missing"].append(f"{name} ({type(exc).__name__}: {exc})")
+        try:
+            report["version"] = importlib.metadata.version("auv-ftmpc-fmu")
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            spec = importlib.util.find_spec("cosim")
+            root = Path(spec.origin).parent if spec and spec.origin else None
+        except BaseException:  # noqa: BLE001
+            root = None
+        if root is not None:
+            digest = hashlib.sha256()
+            for path in sorted(root.rglob("*.py")):
+                if "__pycache__" not in path.parts:
+                    digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+            report["code"] = digest.hexdigest()[:16]
+            report["where"] = str(root)
+        report["host"] = f"{os.uname().nodename}:{os.getpid()}"
+        return report
+    return probe
+
+
+def _fmu_probe():
+    """Run on each worker after the plugin is registered: {file: sha256} of its FMU copies (None: no plugin)."""
+    def probe(plugin_name, dask_worker=None):
+        import hashlib
+        from pathlib import Path
+
+        plugin = dask_worker.plugins.get(plugin_name) if dask_worker is not None else None
+        directory = getattr(plugin, "directory", None)
+        if directory is None:
+            return None
+        return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in Path(directory).glob("*.fmu")}
+    return probe
+
+
+def _worker_label(client, address: str) -> str:
+    info = client.scheduler_info().get("workers", {}).get(address, {})
+    name = info.get("name")
+    return f"worker {name} ({address})" if name not in (None, address) else f"worker {address}"
+
+
+def check_workers(client, timeout: float = 60.0) -> dict[str, dict[str, Any]]:
+    """Check that every worker can run sweep tasks like the client would: it imports ``cosim`` and what the
+    FMUs need, and has the client's package version and ``cosim`` code. Returns the reports by address.
+
+    Raises :class:`ClusterError` naming each worker and what it lacks (one line), or when no worker
+    answers within ``timeout`` seconds.
+    """
+    probe = _environment_probe()
+    here = probe()
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+        reports = client.run(probe, on_error="return", callback_timeout=timeout)
+    except (TimeoutError, OSError) as exc:
+        raise ClusterError(f"no Dask worker answered within {timeout:g} s ({type(exc).__name__}: {exc})") from None
+    problems = []
+    for address, report in sorted(reports.items()):
+        who = _worker_label(client, address)
+        if isinstance(report, BaseException):
+            problems.append(f"{who}: the check itself failed ({type(report).__name__}: {report})")
+            continue
+        if report["missing"]:
+            problems.append(f"{who} cannot import {', '.join(report['missing'])}")
+        elif report["version"] != here["version"]:
+            problems.append(f"{who} has auv-ftmpc-fmu {report['version']}, the client {here['version']}")
+        elif report["code"] != here["code"]:
+            problems.append(f"{who} runs other cosim code ({report.get('where')}, fingerprint {report['code']}; "
+                            f"the client's is {here['code']})")
+    if problems:
+        raise ClusterError("; ".join(problems) + ": install the same version of the project on every worker "
+                           "(pip install -e '.[test]' or the same wheel)")
+    return reports
+
+
+def check_worker_fmus(client, plugin: "FmuFiles", timeout: float = 60.0) -> None:
+    """After ``client.register_plugin(plugin)``: every worker holds the FMU files the client ships, byte for
+    byte. Raises :class:`ClusterError` naming the worker and the missing or different files."""
+    import hashlib
+
+    expected = {name: hashlib.sha256(data).hexdigest() for name, data in plugin.files.items()}
+    try:
+        reports = client.run(_fmu_probe(), plugin.name, on_error="return", callback_timeout=timeout)
+    except (TimeoutError, OSError) as exc:
+        raise ClusterError(f"the workers did not report their FMU copies within {timeout:g} s "
+                           f"({type(exc).__name__}: {exc})") from None
+    problems = []
+    for address, got in sorted(reports.items()):
+        who = _worker_label(client, address)
+        if isinstance(got, BaseException):
+            problems.append(f"{who}: could not list its FMU copies ({type(got).__name__}: {got})")
+        elif got is None:
+            problems.append(f"{who} has no FMU plugin {plugin.name!r} installed")
+        else:
+            bad = sorted(n for n, h in expected.items() if got.get(n) != h)
+            if bad:
+                problems.append(f"{who} lacks or has different copies of {', '.join(bad)}")
+    if problems:
+        raise ClusterError("; ".join(problems))
 
 
 # ====================================================================== FMUs to the workers
@@ -605,13 +807,49 @@ def _fmu_files(systems: Iterable[System]) -> tuple[dict[str, bytes], dict[Path, 
     return files, names
 
 
+def _completed(client, futures: list, worker_timeout: float, stall_timeout: Optional[float]):
+    """Yield the futures as they finish, like ``distributed.as_completed``, but never wait unbounded:
+    :class:`ClusterError` when the cluster has had no worker for ``worker_timeout`` s, or when no future
+    has finished for ``stall_timeout`` s."""
+    from distributed import wait
+
+    pending = set(futures)
+    last_progress = last_worker = time.monotonic()
+    while pending:
+        try:
+            finished, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            finished = set()
+        now = time.monotonic()
+        if finished:
+            last_progress = now
+            yield from list(finished)
+            continue
+        if client.scheduler_info().get("workers"):
+            last_worker = now
+        elif now - last_worker > worker_timeout:
+            raise ClusterError(f"the cluster has had no worker for {worker_timeout:g} s; {len(pending)} run(s) "
+                               f"not done (finished runs are stored: rerun to resume)")
+        if stall_timeout is not None and now - last_progress > stall_timeout:
+            raise ClusterError(f"no run finished in {stall_timeout:g} s; {len(pending)} run(s) not done "
+                               f"(a stuck worker? finished runs are stored: rerun to resume)")
+
+
 def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, client=None,
               scheduler: Optional[str] = None, n_workers: Optional[int] = None, keep_traces: bool = False,
               plots: bool = True, progress: bool = True, retry_failed: bool = True,
-              runs: Optional[list[dict[str, Any]]] = None, on_message=None) -> SweepResult:
+              runs: Optional[list[dict[str, Any]]] = None, on_message=None,
+              worker_timeout: float = 60.0, stall_timeout: Optional[float] = 1800.0) -> SweepResult:
     """Run (or resume) a sweep; return its table. ``client``: an existing ``distributed.Client``
     (else one is made: on ``scheduler`` if given, otherwise on a new LocalCluster of ``n_workers``
-    single-threaded worker processes, default one per core). ``runs``: a subset of ``expand(spec)``."""
+    single-threaded worker processes, default one per core). ``runs``: a subset of ``expand(spec)``.
+
+    Before anything is submitted every worker is checked (:func:`check_workers`, then
+    :func:`check_worker_fmus` once the FMUs are uploaded). No wait is unbounded: connecting and the
+    checks give up after ``worker_timeout`` s, and the sweep stops with :class:`ClusterError` when no
+    worker is left for ``worker_timeout`` s or no run finishes for ``stall_timeout`` s (None: no
+    limit); the runs that finished are stored, so a rerun resumes.
+    """
     from cosim.fmus.builder import FMUS, ensure_built
     say = on_message or (lambda text: print(text, file=sys.stderr))
     if not isinstance(spec, Spec):
@@ -647,27 +885,33 @@ def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, 
             if client is None:
                 from distributed import Client, LocalCluster
                 if scheduler:
-                    client = own_client = Client(scheduler)
+                    try:
+                        client = own_client = Client(scheduler, timeout=worker_timeout)
+                    except (OSError, TimeoutError) as exc:
+                        raise ClusterError(f"cannot reach the Dask scheduler at {scheduler} within "
+                                           f"{worker_timeout:g} s ({type(exc).__name__}: {exc})") from None
                 else:
                     own_cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
                                                processes=True, dashboard_address=None)
                     client = own_client = Client(own_cluster)
+            check_workers(client, timeout=worker_timeout)
             client.register_plugin(plugin)
+            check_worker_fmus(client, plugin, timeout=worker_timeout)
             n_workers_used = len(client.scheduler_info().get("workers", {}))
             start = time.perf_counter()
             futures = [client.submit(_dask_task, r, *systems[r["key"]], plugin.name, keep_traces,
                                      key=f"sweep-run-{r['key']}-{plugin.digest}", pure=False) for r in todo]
-            from distributed import as_completed
+            run_of = {fut.key: r for fut, r in zip(futures, todo)}
             bar = None
             if progress:
                 from tqdm import tqdm
                 bar = tqdm(total=len(runs), initial=len(done), desc=f"sweep {spec.name}", unit="run", file=sys.stderr)
             try:
-                for fut in as_completed(futures):
+                for fut in _completed(client, futures, worker_timeout, stall_timeout):
                     try:
                         record = fut.result()
                     except Exception as exc:  # noqa: BLE001 - the task itself died (e.g. the worker was lost)
-                        run = todo[futures.index(fut)]
+                        run = run_of[fut.key]
                         record = {**run, "ok": False, "error": f"{type(exc).__name__}: {exc}", "metrics": {},
                                   "elapsed_s": None}
                     record = _store(out_dir, record)
@@ -684,6 +928,9 @@ def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, 
             finally:
                 if bar is not None:
                     bar.close()
+                unfinished = [f for f in futures if not f.done()]
+                if unfinished and own_client is None:   # the caller's client: leave it without our tasks
+                    client.cancel(unfinished)
             elapsed = time.perf_counter() - start
         finally:
             if own_client is not None:
@@ -714,7 +961,9 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m cosim.sweep",
                                 description="Run a fault-tolerance envelope sweep (many co-simulations) on Dask.",
                                 epilog="Exit status: 0 all runs succeeded, 1 some runs failed, 2 a bad spec or "
-                                       "arguments, 130 interrupted (finished runs are kept; rerun to resume).")
+                                       "arguments, 3 the cluster cannot run it (a worker check failed, no worker, "
+                                       "or no run finished in --stall-timeout), 130 interrupted (finished runs "
+                                       "are kept; rerun to resume).")
     p.add_argument("spec", help="a sweep spec .toml (or the name of one in cosim/sweeps/)")
     p.add_argument("--out", type=Path, metavar="DIR", help="output directory (default results/sweeps/<spec>/)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -726,6 +975,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-retry-failed", action="store_true", help="on resume, keep failed runs as they are")
     p.add_argument("--dry-run", action="store_true", help="list the runs (and which are done) without running")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
+    p.add_argument("--worker-timeout", type=float, default=60.0, metavar="S",
+                   help="give up when the scheduler, the workers' checks or any worker at all are missing for S "
+                        "seconds (default 60)")
+    p.add_argument("--stall-timeout", type=float, default=1800.0, metavar="S",
+                   help="give up when no run finishes for S seconds (default 1800; 0: no limit)")
     return p
 
 
@@ -738,25 +992,38 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         spec = load_spec(args.spec)
         runs = expand(spec)
-    except (SweepError, CaseError, ScenarioError) as exc:
+    except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.workers is not None and args.workers < 1:
         print("error: --workers must be >= 1", file=sys.stderr)
         return 2
+    if not args.worker_timeout > 0 or not args.stall_timeout >= 0:
+        print("error: --worker-timeout must be > 0 s and --stall-timeout >= 0 s (0: no limit)", file=sys.stderr)
+        return 2
     out_dir = args.out if args.out is not None else Path("results") / "sweeps" / spec.name
+    from cosim.cli.options import CommandError, check_out_dir
+    try:
+        check_out_dir(out_dir)
+    except CommandError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.code
     if args.dry_run:
         for r in runs:
             rec = _load_record(out_dir, r["key"])
             state = "-" if rec is None else ("done" if rec.get("ok") else "failed")
-            print(r["key"], state, " ".join(f"{k}={r[k]}" for k in AXES if r[k] is not None))
+            print(r["key"], state, run_label(r))
         print(f"{len(runs)} runs", file=sys.stderr)
         return 0
     try:
         result = run_sweep(spec, out_dir, scheduler=args.scheduler, n_workers=args.workers,
                            keep_traces=args.keep_traces, plots=not args.no_plots,
                            progress=not args.quiet and sys.stderr.isatty(), retry_failed=not args.no_retry_failed,
-                           runs=runs)
+                           runs=runs, worker_timeout=args.worker_timeout,
+                           stall_timeout=args.stall_timeout or None)
+    except ClusterError as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print("interrupted; finished runs are stored, rerun the same command to resume", file=sys.stderr)
         return 130
