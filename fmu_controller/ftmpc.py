@@ -44,6 +44,27 @@ at its limit for longer than ``sat_alarm_time`` while the heading error is outsi
 and has not decreased (by more than a tenth of the band). With the rudder-only modes the law,
 its outputs and its status are those of the rudder-only FTMPC exactly.
 
+Actuator set (``MPCSettings.actuators``), i.e. what the law optimises while the rudder is known
+healthy (a known stuck rudder always hands the heading to Theta_f = [T1, T2], eq. 11):
+
+* ``"all"``: T1, T2 and delta_R with the small split weight R_Theta (our first reading; kept as
+  the fault-unaware baseline ``mpc_all`` with ``fault_tolerant = false``);
+* ``"rudder"``: delta_R alone, T1 = T2 = 0 (mode "rudder"). With ``fault_tolerant = false`` this
+  is the paper's conventional MPC: no fault response, no auxiliary thrusters (section 4.2: it
+  "lacks a fault response strategy, preventing it from leveraging auxiliary thrusters"). It
+  never reports status 2 (it is fault-unaware by design, and from rest its rudder simply has
+  no authority yet);
+* ``"rudder_first"``: the paper's FTMPC (section 2: the thrusters are "a backup mechanism"):
+  T1, T2 and delta_R, with the thrusters' R_Theta entries multiplied by ``aux_weight``. In cruise
+  the rudder holds the heading and T1, T2 stay near zero (below 1 N against eq. (40)'s
+  disturbance); where the rudder has too little authority (its force grows with u^2, so from
+  rest and at low speed) the same QP finds the rudder's moment too small and brings the
+  thrusters in, as much as the heading error is worth; so does a heading error that saturates the
+  rudder at any speed (a 90 deg turn, case 3's corners). No switch, no speed threshold: the
+  thrusters' share falls smoothly as the AUV gathers speed (from rest a 0.2 deg error gets
+  +-1.2 N of differential thrust, at cruise +-0.06 N and 9 deg of rudder; the efforts figure
+  shows it in the first seconds of every case).
+
 Cost per sample (docs/ftmpc.md, Speed): the condensed matrices (H, the terminal rows, and the
 maps from the affine term c to the QP's linear term and bounds) are rebuilt only on
 re-linearisation; everything a sample needs (delay prediction, c, the QP data, the QP, the
@@ -67,7 +88,7 @@ from fmu_controller.lateral import (FAULT_INPUTS, HEALTHY_INPUTS, BufferedFuncti
                                     steady_surge_speed)
 from fmu_controller.signals import (STATUS_FALLBACK, STATUS_NOT_CONTROLLABLE, STATUS_SOLVED, Command, FaultInfo,
                                     Measurement)
-from fmu_controller.settings import MPCSettings
+from fmu_controller.settings import ACTUATOR_SETS, MPCSettings  # noqa: F401 - ACTUATOR_SETS re-exported
 from fmu_controller.tube import Tube, make_tube
 
 DEAD_EFFECTIVENESS = 0.01
@@ -75,6 +96,8 @@ DEAD_EFFECTIVENESS = 0.01
 EFFECTIVENESS_RESOLUTION = 1e-3
 """Known effectiveness is rounded to this before use, so a mode is built once per fault, not per sample."""
 _INPUT_NAMES = {0: "T1", 1: "T2", 3: "delta_R"}
+RUDDER_INPUTS = (3,)
+"""delta_R alone: the paper's conventional MPC (actuators = "rudder")."""
 
 
 @dataclass
@@ -176,7 +199,9 @@ class TubeMPC:
         self.Q = np.diag([settings.q_psi, settings.q_v, settings.q_r])
         self.R_tau = np.diag([settings.r_Y, settings.r_N])
         self._full_lb, self._full_ub = np.array(params.Theta_min), np.array(params.Theta_max)
-        self.modes = {"healthy": self._make_mode(HEALTHY_INPUTS), "fault": self._make_mode(FAULT_INPUTS)}
+        healthy = RUDDER_INPUTS if settings.actuators == "rudder" else HEALTHY_INPUTS
+        self.modes = {self.mode_name(healthy, (1.0,) * len(healthy)): self._make_mode(healthy),
+                      "fault": self._make_mode(FAULT_INPUTS)}
         self._selections: dict = {}   # (rudder_stuck, e1, e2) -> (inputs, mode, its name, effectiveness4)
         self.last_Theta = np.array([0.0, 0.0, settings.T_m, 0.0])
         self.fallbacks = 0
@@ -201,6 +226,8 @@ class TubeMPC:
                 return "healthy"
             if inputs == tuple(FAULT_INPUTS):
                 return "fault"
+            if inputs == RUDDER_INPUTS:
+                return "rudder"
         if not inputs:
             return "none"
         return "+".join(_INPUT_NAMES[i] + ("" if e == 1.0 else f"*{e:g}") for i, e in zip(inputs, eff))
@@ -208,7 +235,10 @@ class TubeMPC:
     def select(self, fault: FaultInfo) -> tuple[tuple[int, ...], tuple[float, ...]]:
         """The optimised inputs and their effectiveness for what is known about the actuators."""
         e = self.effectiveness4(fault)
-        candidates = (0, 1) if fault.rudder_stuck else (0, 1, 3)
+        if fault.rudder_stuck:
+            candidates = (0, 1)
+        else:
+            candidates = RUDDER_INPUTS if self.s.actuators == "rudder" else (0, 1, 3)
         inputs = tuple(i for i in candidates if e[i] >= DEAD_EFFECTIVENESS)
         return inputs, tuple(float(e[i]) for i in inputs)
 
@@ -254,6 +284,10 @@ class TubeMPC:
         Bt = self._force_map(self.u_op, inputs, eff)
         ranges = np.maximum(np.abs(full_lb), np.abs(full_ub))[list(inputs)]
         R_Theta = s.rho_Theta * np.diag(1.0 / ranges ** 2)
+        if s.actuators == "rudder_first" and 3 in inputs:   # healthy rudder: the thrusters are the backup
+            for k, i in enumerate(inputs):
+                if i in (0, 1):
+                    R_Theta[k, k] *= s.aux_weight
         R = Bt.T @ self.R_tau @ Bt + R_Theta
         w_bar = np.abs(self.lateral.disturbance_map(self.u_op)) @ np.asarray(s.d_bar)
         w_bar = np.maximum(w_bar, 1e-9)  # keep W full-dimensional when a bound is zero
@@ -343,7 +377,7 @@ class TubeMPC:
             Theta[list(inputs)] = np.clip(self._fallback(mode, k.aux[0:3].copy()), mode.lb, mode.ub)
         if not np.isfinite(Theta).all():  # last line of defence: never publish NaN
             Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
-        elif self.last_mode not in ("healthy", "fault") and (
+        elif self.last_mode not in ("healthy", "fault", "rudder") and (
                 self._saturation_alarm(mode, Theta[list(inputs)], u, abs(e_psi))
                 or self._no_trim(mode, Theta * e4, u, float(meas.v))):
             status = STATUS_NOT_CONTROLLABLE

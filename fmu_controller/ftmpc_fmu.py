@@ -37,7 +37,8 @@ class FTMPC(ControllerSlave):
                                rho_Theta=self.rho_Theta, moves=int(self.moves),
                                d_bar=(self.d_bar_X, self.d_bar_Y, self.d_bar_N),
                                solver=self.solver, max_iter=int(self.max_iter),
-                               delay_compensation=bool(self.delay_compensation))
+                               delay_compensation=bool(self.delay_compensation),
+                               actuators=str(self.actuators), aux_weight=float(self.aux_weight))
         law = TubeMPC(settings, self.model_parameters())
         for name, mode in law.modes.items():
             if mode.tube is None:

@@ -14,8 +14,10 @@ from dataclasses import dataclass
 
 from fmu_common.settings import check_ranges, setting
 
-__all__ = ["ControllerSettings", "MPCSettings", "WEIGHT_MAX"]
+__all__ = ["ControllerSettings", "MPCSettings", "WEIGHT_MAX", "ACTUATOR_SETS"]
 
+ACTUATOR_SETS = ("all", "rudder", "rudder_first")
+"""``MPCSettings.actuators``: what the (FT)MPC optimises while the rudder is healthy."""
 WEIGHT_MAX = 1e12
 """Largest weight accepted (a weight of 1e300 overflows the QP's matrices)."""
 
@@ -90,8 +92,19 @@ class MPCSettings:
     saturated turn (up to 7.5 s in case 3's LOS turns) is not a loss of controllability."""
     sat_band: float = setting(math.radians(1.0), "heading-error band of the saturation alarm", "rad", fmu=None)
     """... while |e_psi| is above this [rad] and has not decreased by a tenth of it over that time"""
+    actuators: str = setting("all", "what is optimised while the rudder is healthy: 'all' (T1, T2, delta_R), "
+                             "'rudder' (delta_R alone, T1 = T2 = 0: with fault_tolerant = false the paper's "
+                             "conventional MPC) or 'rudder_first' (all, the thrusters' split weight times "
+                             "aux_weight: the paper's FTMPC)")
+    """see ``fmu_controller.ftmpc`` (module doc) and docs/ftmpc.md, section "Actuator sets"."""
+    aux_weight: float = setting(1e4, "factor on the thrusters' split weight while the rudder is healthy "
+                                "(actuators = rudder_first)", min=1.0, max=WEIGHT_MAX)
 
     def __post_init__(self):
+        if self.actuators not in ACTUATOR_SETS:
+            raise ValueError(f"actuators = {self.actuators!r}; use one of {', '.join(ACTUATOR_SETS)}")
+        if not (math.isfinite(self.aux_weight) and 1.0 <= self.aux_weight <= WEIGHT_MAX):
+            raise ValueError(f"aux_weight = {self.aux_weight} must be a finite number in [1, {WEIGHT_MAX:g}]")
         if self.horizon < 1 or not self.sample_time > 0:
             raise ValueError(f"horizon must be >= 1 and sample_time > 0 (got {self.horizon}, {self.sample_time})")
         if min(self.q_psi, self.q_v, self.q_r, self.r_Y, self.r_N, self.rho_Theta) <= 0:

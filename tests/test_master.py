@@ -234,7 +234,7 @@ def test_cli_exit_codes_from_a_real_process(tmp_path, test_fmus):
         assert option in helped.stdout
     missing = run("case9")
     assert missing.returncode == 2
-    assert missing.stderr.strip() == ("error: no case named 'case9'; known cases: case1, case2, case3 "
+    assert missing.stderr.strip() == ("error: no case named 'case9'; known cases: case1, case2, case2_los, case3 "
                                       "(or give a path to a .toml)")
     case = write_case(tmp_path, test_fmus)
     failed = run(str(case), "--no-plots", "--quiet")
@@ -262,3 +262,16 @@ def test_a_run_reports_its_timing_beside_its_results(test_fmus):
     assert timing.simulated_s == pytest.approx(df["time"].iloc[-1])
     assert 0 < timing.master_s < timing.loop_s and timing.startup_s > 0
     assert timing.real_time_factor == pytest.approx(timing.simulated_s / timing.loop_s)
+
+
+def test_no_twin_leaves_the_fault_effect_null_and_a_fault_free_system_is_its_own_twin(tmp_path, test_fmus):
+    case = write_case(tmp_path, test_fmus, events=[ev(0.03, "override", 100.0, model="controller")])
+    for flags, expected in ((["--no-twin"], None), ([], {"max_heading_deviation_deg": None, "recovery_time_s": None,
+                                                         "steady_offset_deg": None,
+                                                         "max_position_deviation_m": None})):
+        out = tmp_path / f"out{len(flags)}"
+        assert main([str(case), "--controllers", "good", "--out", str(out), "--no-plots", "--quiet", *flags]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["controllers"]["good"]["fault_effect"] == expected   # the tiny system has no psi, x, y
+        assert summary["fault_free_twin"] is (expected is not None)
+        assert not (out / "twin").exists()                                  # no fault events: nothing extra run
