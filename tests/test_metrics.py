@@ -131,3 +131,20 @@ def test_fault_free_twin_drops_fault_events_only():
     twin = fault_free(system)
     assert [(e.model, e.variable) for e in twin.scenario.events] == [("plant", "dist_X_amp")]
     assert fault_free(System("s", (), (), 5.0, 0.01, None)).scenario is None
+
+
+def test_summary_timing_comes_from_the_run_and_is_null_for_another_engine():
+    import pandas as pd
+
+    from cosim.engine.loop import RunTiming
+    from cosim.studies.metrics import run_timing
+
+    df = pd.DataFrame({"time": [0.0, 0.01, 0.02]})
+    assert run_timing(df) is None                      # e.g. libcosim's results
+    df.attrs["run"] = RunTiming(startup_s=0.5, loop_s=0.004, simulated_s=0.02,
+                                do_step_s={"plant": [0.001, 0.002], "controller": [0.0005, 0.0005]})
+    t = run_timing(df)
+    assert t["wall_time_s"] == 0.004 and t["startup_s"] == 0.5
+    assert t["real_time_factor"] == pytest.approx(5.0)            # 0.02 s simulated in 0.004 s of loop
+    assert t["master_ms_per_step"] == pytest.approx((0.004 - 0.004) / 2 * 1e3)
+    assert t["do_step_median_ms"] == {"plant": pytest.approx(1.5), "controller": pytest.approx(0.5)}

@@ -186,6 +186,20 @@ def mark_not_applicable(m: dict[str, Any], fmu) -> dict[str, Any]:
     return m
 
 
+def run_timing(df) -> Optional[dict[str, Any]]:
+    """Wall-clock figures of a run made by :func:`cosim.engine.loop.run_system` (None for another
+    engine's): the stepping loop's ``wall_time_s`` and ``real_time_factor`` (simulated seconds per
+    wall second of the loop, start-up excluded), ``startup_s`` beside it, the master's own time per
+    step (every get and set included) and each instance's median doStep."""
+    timing = df.attrs.get("run")
+    if timing is None:
+        return None
+    n = max(1, len(next(iter(timing.do_step_s.values()), [])))
+    return {"wall_time_s": _f(timing.loop_s), "real_time_factor": _f(timing.real_time_factor),
+            "startup_s": _f(timing.startup_s), "master_ms_per_step": _f(timing.master_s / n * 1e3),
+            "do_step_median_ms": {k: _f(float(np.median(v)) * 1e3) for k, v in timing.do_step_s.items() if v}}
+
+
 def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupling: str,
               fault_info: Optional[str], labels: Mapping[str, str],
               twins: Optional[Mapping[str, Any]] = None) -> dict[str, Any]:
@@ -200,6 +214,7 @@ def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupli
         fmu = case.controllers[name].fmu if name in case.controllers else None
         m = mark_not_applicable(controller_metrics(df, fault_t), fmu)
         m["fault_effect"] = fault_effect(df, twins[name], fault_t) if name in twins else None
+        m["timing"] = run_timing(df)
         return {"label": labels.get(name, name), **m}
 
     return {
@@ -216,11 +231,14 @@ def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupli
     }
 
 
-def _flat(c: Mapping[str, Any]) -> dict[str, Any]:
-    """A controller's metrics with ``fault_effect`` spread out as ``fault_effect.<key>``."""
-    out = {k: v for k, v in c.items() if k != "fault_effect"}
-    for k, v in (c.get("fault_effect") or {}).items():
-        out[f"fault_effect.{k}"] = v
+def _flat(c: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A controller's metrics with nested objects spread out (``fault_effect.<key>``, ``timing.<key>``)."""
+    out: dict[str, Any] = {}
+    for k, v in c.items():
+        if isinstance(v, Mapping):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
     return out
 
 
