@@ -57,12 +57,13 @@ def interrupt_while_stepping(command: list[str], out: Path, settle_s: float = 2.
 
 
 # ---------------------------------------------------------------------- Ctrl-C
-def test_ctrl_c_during_a_master_run_exits_130_in_one_line_and_keeps_the_previous_results(fmus, tmp_path):
+@pytest.mark.parametrize("settle_s", [0.0, 0.5], ids=["while-loading", "while-stepping"])
+def test_ctrl_c_during_a_master_run_exits_130_in_one_line_and_keeps_the_previous_results(fmus, tmp_path, settle_s):
     out = tmp_path / "case3"
     before = previous_results(out)
     code, stdout, stderr = interrupt_while_stepping(
         [sys.executable, "-m", "cosim.master", str(long_case(tmp_path)), "--controllers", "mpc", "--no-plots",
-         "--quiet", "--out", str(out)], out, settle_s=0.5)
+         "--quiet", "--out", str(out)], out, settle_s=settle_s)
     assert code == 130, stderr
     assert stderr.strip().splitlines() == [f"error: interrupted; no results written ({out} left as it was)"]
     assert "FATAL" not in stderr and "Traceback" not in stderr
@@ -71,12 +72,13 @@ def test_ctrl_c_during_a_master_run_exits_130_in_one_line_and_keeps_the_previous
 
 
 @pytest.mark.skipif(not HAVE_LIBCOSIM, reason="libcosimpy is not installed")
-def test_ctrl_c_during_a_libcosim_run_exits_130_in_one_line_and_keeps_the_previous_results(fmus, tmp_path):
+@pytest.mark.parametrize("settle_s", [0.0, 0.5], ids=["while-loading", "while-stepping"])
+def test_ctrl_c_during_a_libcosim_run_exits_130_in_one_line_and_keeps_the_previous_results(fmus, tmp_path, settle_s):
     out = tmp_path / "case3"
     before = previous_results(out)
     code, stdout, stderr = interrupt_while_stepping(
         [sys.executable, "-m", "cosim.libcosim", str(long_case(tmp_path)), "--controllers", "mpc", "--no-plots",
-         "--quiet", "--out", str(out)], out, settle_s=0.5)
+         "--quiet", "--out", str(out)], out, settle_s=settle_s)
     assert code == 130, stderr
     assert stderr.strip().splitlines() == [f"error: interrupted; no results written ({out} left as it was)"]
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before

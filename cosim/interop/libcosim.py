@@ -155,39 +155,42 @@ def run_ssp(ssp: Path | str, scenario: Optional[Path | str], system: System,
     outputs = {f.name: [v for v in describe(f.fmu).values() if v.causality == "output"] for f in system.fmus}
     tmp = Path(tempfile.mkdtemp(prefix="cosim-libcosim-"))
     try:
-        try:
-            execution = CosimExecution.from_ssp_file(str(ssp))
-        except AssertionError:
-            raise LibcosimError(f"libcosim could not load {ssp}: {_last_error()}") from None
-        index = {s.name.decode(): s.index for s in execution.slave_infos()}
-        missing = [n for n in order if n not in index]
-        if missing:
-            raise LibcosimError(f"{ssp} has no component(s) {missing}; it has {sorted(index)}")
-        series = CosimObserver.create_time_series(buffer_size=n_steps + 1)
-        if not execution.add_observer(series):
-            raise LibcosimError(f"could not add an observer: {_last_error()}")
-        kinds = {"Real": CosimVariableType.REAL, "Integer": CosimVariableType.INTEGER}
-        for name in order:
-            for v in outputs[name]:
-                if v.type in kinds and not series.start_time_series(index[name], int(v.valueReference), kinds[v.type]):
-                    raise LibcosimError(f"could not observe {name}.{v.name}: {_last_error()}")
-        others = {n: [v.name for v in outputs[n] if v.type not in kinds] for n in order}
-        others = {n: names for n, names in others.items() if names}
-        files = None
-        if others:
-            config = tmp / "LogConfig.xml"
-            config.write_text(_log_config(others))
-            files = _file_observer(tmp / "logs", config)
-            if not execution.add_observer(files):
-                raise LibcosimError(f"could not add the file observer: {_last_error()}")
-        manipulator = None
-        if scenario is not None:
-            manipulator = CosimManipulator.create_scenario_manager()
-            if not execution.add_manipulator(manipulator) or not execution.load_scenario(manipulator, str(scenario)):
-                raise LibcosimError(f"libcosim could not load the scenario {scenario}: {_last_error()}")
-        done = 0
-        chunk = max(1, min(100, n_steps))
-        with DeferredInterrupt() as interrupt:   # Ctrl-C acted on between chunks, never inside an FMU
+        # Ctrl-C is acted on between chunks of steps, never inside an FMU (loading included)
+        with DeferredInterrupt() as interrupt:
+            try:
+                execution = CosimExecution.from_ssp_file(str(ssp))
+            except AssertionError:
+                if interrupt.requested:      # Ctrl-C while libcosim instantiated the FMUs
+                    raise KeyboardInterrupt from None
+                raise LibcosimError(f"libcosim could not load {ssp}: {_last_error()}") from None
+            index = {s.name.decode(): s.index for s in execution.slave_infos()}
+            missing = [n for n in order if n not in index]
+            if missing:
+                raise LibcosimError(f"{ssp} has no component(s) {missing}; it has {sorted(index)}")
+            series = CosimObserver.create_time_series(buffer_size=n_steps + 1)
+            if not execution.add_observer(series):
+                raise LibcosimError(f"could not add an observer: {_last_error()}")
+            kinds = {"Real": CosimVariableType.REAL, "Integer": CosimVariableType.INTEGER}
+            for name in order:
+                for v in outputs[name]:
+                    if v.type in kinds and not series.start_time_series(index[name], int(v.valueReference), kinds[v.type]):
+                        raise LibcosimError(f"could not observe {name}.{v.name}: {_last_error()}")
+            others = {n: [v.name for v in outputs[n] if v.type not in kinds] for n in order}
+            others = {n: names for n, names in others.items() if names}
+            files = None
+            if others:
+                config = tmp / "LogConfig.xml"
+                config.write_text(_log_config(others))
+                files = _file_observer(tmp / "logs", config)
+                if not execution.add_observer(files):
+                    raise LibcosimError(f"could not add the file observer: {_last_error()}")
+            manipulator = None
+            if scenario is not None:
+                manipulator = CosimManipulator.create_scenario_manager()
+                if not execution.add_manipulator(manipulator) or not execution.load_scenario(manipulator, str(scenario)):
+                    raise LibcosimError(f"libcosim could not load the scenario {scenario}: {_last_error()}")
+            done = 0
+            chunk = max(1, min(100, n_steps))
             while done < n_steps:
                 interrupt.check()
                 k = min(chunk, n_steps - done)
