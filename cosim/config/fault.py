@@ -33,11 +33,14 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from auv_model.parameters import TABLE1
 
-__all__ = ["Fault", "PLANT", "CONTROLLER", "ORACLE_PREFIX"]
+__all__ = ["Fault", "PLANT", "CONTROLLER", "ORACLE_PREFIX", "PLANT_INPUTS"]
 
 PLANT = "plant"
 CONTROLLER = "controller"
 ORACLE_PREFIX = "fault_"
+PLANT_INPUTS = ("rudder_stuck", "rudder_stuck_angle", "rudder_stuck_at_current", "T1_effectiveness",
+                "T2_effectiveness")
+"""The plant inputs a fault drives (:meth:`Fault.plant_values`); the oracle inputs are ``fault_`` + these."""
 
 
 class Fault(BaseModel):

@@ -5,8 +5,9 @@ A fault's effect on a controller is what its run does differently from this twin
 controller, same disturbance, same reference), so reference steps and the disturbance's own
 wander cancel and only the fault remains (:func:`cosim.studies.metrics.fault_effect`).
 
-Fault events are those that set a plant fault (``FAULT_VARIABLES``) or tell a controller about
-one (its oracle inputs, named ``fault_*``); every other event (a sensor bias, a parameter set at
+Fault events are those that set a plant fault (an input of
+:data:`cosim.config.fault.PLANT_INPUTS`) or tell a controller about one (its oracle inputs,
+``fault_`` + that name); every other event (a sensor bias, a parameter set at
 t = 0) stays in the twin.
 """
 from __future__ import annotations
@@ -14,20 +15,17 @@ from __future__ import annotations
 from dataclasses import replace
 
 from cosim.config.case import CONTROLLER_INSTANCE
+from cosim.config.fault import ORACLE_PREFIX, PLANT_INPUTS
 from cosim.engine.system import System
 
-__all__ = ["FAULT_VARIABLES", "is_fault_event", "fault_free"]
-
-FAULT_VARIABLES = ("rudder_stuck", "rudder_stuck_angle", "rudder_stuck_at_current",
-                   "T1_effectiveness", "T2_effectiveness")
-"""Plant variables whose events inject a fault."""
+__all__ = ["is_fault_event", "fault_free"]
 
 
 def is_fault_event(event) -> bool:
     """True for an event that injects a plant fault or tells the controller one (``fault_*`` input)."""
     if event.model == CONTROLLER_INSTANCE:
-        return event.variable.startswith("fault_")
-    return event.variable in FAULT_VARIABLES
+        return event.variable.startswith(ORACLE_PREFIX)
+    return event.variable in PLANT_INPUTS
 
 
 def fault_free(system: System) -> System:
