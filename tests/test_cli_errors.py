@@ -57,32 +57,20 @@ def interrupt_while_stepping(command: list[str], out: Path, settle_s: float = 2.
 
 
 # ---------------------------------------------------------------------- Ctrl-C
+@pytest.mark.parametrize("runner", ["master", pytest.param("libcosim", marks=pytest.mark.skipif(
+    not HAVE_LIBCOSIM, reason="libcosimpy is not installed"))])
 @pytest.mark.parametrize("settle_s", [0.0, 0.5], ids=["while-loading", "while-stepping"])
-def test_ctrl_c_during_a_master_run_exits_130_in_one_line_and_keeps_the_previous_results(fmus, tmp_path, settle_s):
+def test_ctrl_c_during_a_run_exits_130_in_one_line_and_keeps_the_previous_results(fmus, tmp_path, runner, settle_s):
     out = tmp_path / "case3"
     before = previous_results(out)
     code, stdout, stderr = interrupt_while_stepping(
-        [sys.executable, "-m", "cosim.master", str(long_case(tmp_path)), "--controllers", "mpc", "--no-plots",
+        [sys.executable, "-m", f"cosim.{runner}", str(long_case(tmp_path)), "--controllers", "mpc", "--no-plots",
          "--quiet", "--out", str(out)], out, settle_s=settle_s)
     assert code == 130, stderr
     assert stderr.strip().splitlines() == [f"error: interrupted; no results written ({out} left as it was)"]
     assert "FATAL" not in stderr and "Traceback" not in stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["case3", "case3_long.toml"]   # no temporary folder left
-
-
-@pytest.mark.skipif(not HAVE_LIBCOSIM, reason="libcosimpy is not installed")
-@pytest.mark.parametrize("settle_s", [0.0, 0.5], ids=["while-loading", "while-stepping"])
-def test_ctrl_c_during_a_libcosim_run_exits_130_in_one_line_and_keeps_the_previous_results(fmus, tmp_path, settle_s):
-    out = tmp_path / "case3"
-    before = previous_results(out)
-    code, stdout, stderr = interrupt_while_stepping(
-        [sys.executable, "-m", "cosim.libcosim", str(long_case(tmp_path)), "--controllers", "mpc", "--no-plots",
-         "--quiet", "--out", str(out)], out, settle_s=settle_s)
-    assert code == 130, stderr
-    assert stderr.strip().splitlines() == [f"error: interrupted; no results written ({out} left as it was)"]
-    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["case3", "case3_long.toml"]
 
 
 def test_ctrl_c_inside_an_fmu_step_is_an_interrupt_of_the_loop_not_an_fmu_failure(plant_fmu):
