@@ -127,6 +127,9 @@ class DisturbanceEstimator:
         self.error_bound = np.array(settings.d_persistent_bar, dtype=float)
         self.nu_prev: np.ndarray | None = None
         self.samples = 0
+        self._lo, self._hi = np.array(params.Theta_min, dtype=float), np.array(params.Theta_max, dtype=float)
+        self._clip, self._beta = np.asarray(settings.d_inst_clip, dtype=float), settings.beta
+        self._rate_step = settings.sample_time * np.asarray(settings.d_rate_bar, dtype=float)
 
     def update(self, nu, delta_R_meas: float, fault: FaultInfo = FaultInfo()) -> np.ndarray:
         """Feed the measurement at t_k; returns d_hat, shape (3,) [N, N, N m].
@@ -141,15 +144,19 @@ class DisturbanceEstimator:
             What the controller knows of the thrusters' effectiveness (the same as the MPC uses).
         """
         nu = np.asarray(nu, dtype=float)
-        if nu.shape != (3,) or not np.all(np.isfinite(nu)) or not math.isfinite(delta_R_meas):
+        if nu.shape != (3,) or not math.isfinite(nu[0] + nu[1] + nu[2] + delta_R_meas):
             raise ValueError(f"nu must be 3 finite values and delta_R_meas finite, got {nu}, {delta_R_meas}")
         if self.nu_prev is not None:
-            Theta = believed_applied(self.commands.acting(), delta_R_meas, fault, self.p)
-            clip = np.asarray(self.s.d_inst_clip)
-            self.d_inst = np.clip(self.residual(self.nu_prev, nu, Theta, self.d_hat), -clip, clip)
-            beta = self.s.beta
+            # believed_applied, inlined (this runs every sample): saturated command, known effectiveness,
+            # measured rudder
+            Theta = np.minimum(np.maximum(self.commands.acting(), self._lo), self._hi)
+            Theta[0] *= fault.T1_effectiveness
+            Theta[1] *= fault.T2_effectiveness
+            Theta[3] = delta_R_meas
+            self.d_inst = np.minimum(np.maximum(self.residual(self.nu_prev, nu, Theta, self.d_hat), -self._clip), self._clip)
+            beta = self._beta
             self.d_hat = beta * self.d_hat + (1.0 - beta) * self.d_inst
-            self.error_bound = beta * self.error_bound + self.s.sample_time * np.asarray(self.s.d_rate_bar)
+            self.error_bound = beta * self.error_bound + self._rate_step
             self.samples += 1
         self.nu_prev = nu
         return self.d_hat.copy()

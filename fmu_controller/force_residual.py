@@ -29,6 +29,7 @@ import numpy as np
 
 from auv_model import model
 from auv_model.parameters import AUVParameters, TABLE1
+from fmu_controller.lateral import BufferedFunction
 
 __all__ = ["ForceResidual", "CommandHistory"]
 
@@ -63,6 +64,10 @@ class ForceResidual:
             k4 = f(x + h * k3)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.F = ca.Function("F_nu", [nu, Theta, d], [x, ca.jacobian(x, d)])
+        nu_k = ca.SX.sym("nu_k", 3)
+        d_inst = d + ca.solve(ca.jacobian(x, d), nu_k - x)
+        # the residual as one CasADi function evaluated in place (no numpy <-> DM conversion per sample)
+        self._res = BufferedFunction(ca.Function("d_inst", [nu, nu_k, Theta, d], [ca.densify(d_inst)]))
 
     def predict(self, nu_prev, Theta, d=np.zeros(3)) -> np.ndarray:
         """nu one sample after ``nu_prev`` with Theta and d held, shape (3,) [m/s, m/s, rad/s]."""
@@ -80,9 +85,10 @@ class ForceResidual:
         d : array_like, shape (3,)
             Disturbance the prediction already assumes [N, N, N m].
         """
-        pred, G = self.F(nu_prev, Theta, d)
-        return np.asarray(d, dtype=float) + np.linalg.solve(np.array(G), np.asarray(nu, dtype=float)
-                                                            - np.array(pred).ravel())
+        f = self._res
+        f.args[0][:], f.args[1][:], f.args[2][:], f.args[3][:] = nu_prev, nu, Theta, d
+        f()
+        return f.res[0].copy()
 
 
 class CommandHistory:

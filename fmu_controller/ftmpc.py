@@ -90,12 +90,20 @@ from fmu_controller.signals import (STATUS_FALLBACK, STATUS_NOT_CONTROLLABLE, ST
                                     Measurement)
 from fmu_controller.settings import ACTUATOR_SETS, MPCSettings  # noqa: F401 - ACTUATOR_SETS re-exported
 from fmu_controller.tube import Tube, make_tube
+from fmu_controller.disturbance_estimator import (DisturbanceEstimator, DisturbanceEstimatorSettings,
+                                                  steady_state_target)
 
 DEAD_EFFECTIVENESS = 0.01
 """A thruster whose known effectiveness is below this is treated as dead (not optimised, commanded 0)."""
 EFFECTIVENESS_RESOLUTION = 1e-3
 """Known effectiveness is rounded to this before use, so a mode is built once per fault, not per sample."""
 _INPUT_NAMES = {0: "T1", 1: "T2", 3: "delta_R"}
+HP_GAIN = 2.0
+"""L1 gain of the observer's high-pass 1 - LP: the share of a bounded zero-mean disturbance left in d - d_hat."""
+TARGET_D_TOL = 0.05
+"""The steady-state target is recomputed when d_hat's sway force or yaw moment moved this much [N, N m] ..."""
+TARGET_U_TOL = 0.02
+"""... or the surge speed this much [m/s] since it was last computed (or the mode changed)."""
 RUDDER_INPUTS = (3,)
 """delta_R alone: the paper's conventional MPC (actuators = "rudder")."""
 
@@ -122,15 +130,27 @@ class _Mode:
             self.eff = np.ones(len(self.inputs))
 
 
+@dataclass(frozen=True)
+class Target:
+    """The steady-state target the QP tracks (offset-free MPC): y = [z_t (e_psi = 0, v_t, r = 0), Theta_t of
+    the optimised inputs (commands)]; ``exists`` False: no trim within the limits (``reason``), y the closest."""
+
+    y: np.ndarray = None
+    exists: bool = True
+    reason: str = ""
+
+
 class _Kernel:
     """The per-sample computation of one mode: CasADi functions built once, evaluated through
     ``BufferedFunction`` on arrays allocated here and chained without copies.
 
-    ``prep``  (x = [z, Theta_on_way, u, [e1, e2, 1, 1]], A, B, G, L_N, J_c) -> the QP's g, lba, uba,
-              lbx, ubx and aux = [z_pred, c, J's constant]: with Theta_eff = Theta_on_way e the
-              delay prediction z_pred = F(z, Theta_eff), c = F(z_pred, Theta_eff) - A z_pred
-              - B Theta_on_way,sel (exact at z_pred), g = G c (+ the slack's linear weight),
-              zb_N's offset L_N c, and 1/2 c' J_c c.
+    ``prep``  (x = [z, Theta_on_way, u, [e1, e2, 1, 1], d_hat, y_t], A, B, G, L_N, J_c) -> the QP's g,
+              lba, uba, lbx, ubx and aux = [z_pred, c, J's constant]: with Theta_eff = Theta_on_way e
+              the delay prediction z_pred = F(z, Theta_eff, d_hat), c = F(z_pred, Theta_eff, d_hat)
+              - A z_pred - B Theta_on_way,sel (exact at z_pred; d_hat the estimated persistent
+              disturbance, 0 without estimation), q = [c, y_t] with y_t = [z_t, Theta_t,sel] the
+              steady-state target (0 without estimation), g = G q (+ the slack's linear weight),
+              zb_N's offset L_N c (the terminal box is centred on z_t), and 1/2 q' J_c q.
     ``qp``    the conic solver on (H, g, A_g, lba, uba, lbx, ubx, x0) -> w, cost.
     ``post``  (w, cost, aux, x, A, B) -> [Theta (4), zb_1 = A zb_0 + B Thb_0 + c, J]: Theta holds
               Thb_0 + K (z_pred - zb_0) (eq. 18) clipped to the actuator limits in the optimised
@@ -142,22 +162,23 @@ class _Kernel:
     def __init__(self, lateral: LateralModel, tube: Tube, inputs: tuple[int, ...], lb: np.ndarray, ub: np.ndarray,
                  T_m: float, nU: int, solver: ca.Function, rho_terminal: float, delay_compensation: bool):
         m, n_w = len(inputs), nU + 3 + 1
-        self.m, self.nU, self.n_w = m, nU, n_w
-        x = ca.SX.sym("x", 12)
-        z, Theta_way, u, e4 = x[0:3], x[3:7], x[7], x[8:12]
+        self.m, self.nU, self.n_w, self.n_q = m, nU, n_w, 6 + m
+        x = ca.SX.sym("x", 15 + 3 + m)
+        z, Theta_way, u, e4, d, y_t = x[0:3], x[3:7], x[7], x[8:12], x[12:15], x[15:]
         Theta_eff = Theta_way * e4          # what the plant applies (exact when e = 1)
         Theta_sel = ca.vertcat(*[Theta_way[i] for i in inputs])
         A, B = ca.SX.sym("A", 3, 3), ca.SX.sym("B", 3, m)
-        G, L_N, J_c = ca.SX.sym("G", n_w, 3), ca.SX.sym("L_N", 3, 3), ca.SX.sym("J_c", 3, 3)
-        z_pred = lateral.F(z, Theta_eff, u) if delay_compensation else z
-        c = lateral.F(z_pred, Theta_eff, u) - ca.mtimes(A, z_pred) - ca.mtimes(B, Theta_sel)
-        g = ca.mtimes(G, c)
+        G, L_N, J_c = ca.SX.sym("G", n_w, 6 + m), ca.SX.sym("L_N", 3, 3), ca.SX.sym("J_c", 6 + m, 6 + m)
+        z_pred = lateral.F_d(z, Theta_eff, u, d) if delay_compensation else z
+        c = lateral.F_d(z_pred, Theta_eff, u, d) - ca.mtimes(A, z_pred) - ca.mtimes(B, Theta_sel)
+        q = ca.vertcat(c, y_t)
+        g = ca.mtimes(G, q)
         g[n_w - 1] += rho_terminal * 1e-3
-        s_N, b, inf = ca.mtimes(L_N, c), ca.DM(tube.terminal_box), ca.DM.inf(3)
+        s_N, b, inf = ca.mtimes(L_N, c) - y_t[0:3], ca.DM(tube.terminal_box), ca.DM.inf(3)
         n_moves = nU // m
         lbx = ca.vertcat(ca.DM(np.tile(tube.lb, n_moves)), z_pred - ca.DM(tube.s_bar), 0.0)
         ubx = ca.vertcat(ca.DM(np.tile(tube.ub, n_moves)), z_pred + ca.DM(tube.s_bar), ca.inf)
-        aux = ca.vertcat(z_pred, c, 0.5 * ca.bilin(J_c, c, c))
+        aux = ca.vertcat(z_pred, c, 0.5 * ca.bilin(J_c, q, q))
         outs = [g, ca.vertcat(-inf, -b - s_N), ca.vertcat(b - s_N, inf), lbx, ubx, aux]
         prep = ca.Function("prep", [x, A, B, G, L_N, J_c], [ca.densify(o) for o in outs],
                            ["x", "A", "B", "G", "L_N", "J_c"], ["g", "lba", "uba", "lbx", "ubx", "aux"])
@@ -207,6 +228,28 @@ class TubeMPC:
         self.fallbacks = 0
         self.sat_errors: deque = deque(maxlen=self._alarm_steps() + 1)   # |e_psi| while saturated
         self.last_mode = "healthy"
+        self.estimator: DisturbanceEstimator | None = None
+        if settings.disturbance_estimation:
+            self.estimator = DisturbanceEstimator(DisturbanceEstimatorSettings(
+                sample_time=settings.sample_time, time_constant=settings.estimator_time_constant,
+                command_delay=2 if settings.delay_compensation else 1, d_rate_bar=settings.estimator_rate_bar),
+                params, settings.T_m)
+        self.d_hat = np.zeros(3)
+        self.target = Target()
+        self._target_key: tuple | None = None     # (mode name, u, d_Y, d_N) of the last target
+        self._fault_key: tuple | None = None      # what was known of the actuators at the last sample
+
+    def tube_disturbance_bound(self) -> np.ndarray:
+        """Per-channel bound of the disturbance the tube contains [N, N, N m].
+
+        Without estimation: the case's d_bar. With it the tube contains w = d - d_hat, the zero-mean
+        part through the observer's high-pass (L1 gain ``HP_GAIN`` = 2 for any bounded signal) plus the
+        persistent part's tracking error once the observer has settled, tau times the assumed rate
+        bound (``DisturbanceEstimator.disturbance_bound`` with the start-up prior decayed)."""
+        d_bar = np.abs(np.asarray(self.s.d_bar, dtype=float))
+        if not self.s.disturbance_estimation:
+            return d_bar
+        return HP_GAIN * d_bar + self.s.estimator_time_constant * np.abs(np.asarray(self.s.estimator_rate_bar))
 
     def _alarm_steps(self) -> int:
         return max(1, int(math.ceil(self.s.sat_alarm_time / self.s.sample_time - 1e-9)))
@@ -289,7 +332,7 @@ class TubeMPC:
                 if i in (0, 1):
                     R_Theta[k, k] *= s.aux_weight
         R = Bt.T @ self.R_tau @ Bt + R_Theta
-        w_bar = np.abs(self.lateral.disturbance_map(self.u_op)) @ np.asarray(s.d_bar)
+        w_bar = np.abs(self.lateral.disturbance_map(self.u_op)) @ self.tube_disturbance_bound()
         w_bar = np.maximum(w_bar, 1e-9)  # keep W full-dimensional when a bound is zero
         try:
             tube = make_tube(lin.A, lin.B * eff, self.Q, R, w_bar, lb, ub)
@@ -336,14 +379,23 @@ class TubeMPC:
         Theta_on_way = self.last_Theta.copy()
         if fault.rudder_stuck:
             Theta_on_way[3] = fault.alpha
+        if self.estimator is not None:
+            fault_key = (bool(fault.rudder_stuck), float(e4[0]), float(e4[1]))
+            if self._fault_key is not None and fault_key != self._fault_key:
+                self.estimator.reset()      # the model error absorbed so far no longer applies: bound restarts
+            self._fault_key = fault_key
+            self.d_hat = self.estimator.update(np.array([u, meas.v, meas.r]), float(meas.delta_R_meas), fault)
         if mode.tube is None:
             return self._not_controllable(fault)
         k, m = mode.kernel, len(inputs)
-        x = k.x            # [z, Theta_on_way, u, e4]
+        x = k.x            # [z, Theta_on_way, u, e4, d_hat, y_t]
         x[0], x[1], x[2] = e_psi, meas.v, meas.r
         x[3:7] = Theta_on_way
         x[7] = u
         x[8:12] = e4
+        if self.estimator is not None:
+            x[12:15] = self.d_hat
+            x[15:] = self._steady_target(mode, fault, u, e4).y
         k.prep()
         # A and B re-used while (u, v, r) of z_pred stay within relin_tol of the last linearisation
         key, tol = mode.lin_key, s.relin_tol
@@ -377,11 +429,16 @@ class TubeMPC:
             Theta[list(inputs)] = np.clip(self._fallback(mode, k.aux[0:3].copy()), mode.lb, mode.ub)
         if not np.isfinite(Theta).all():  # last line of defence: never publish NaN
             Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
+        elif self.estimator is not None and (fault.rudder_stuck or not fault.thrusters_healthy) \
+                and not self.target.exists:
+            status = STATUS_NOT_CONTROLLABLE    # no trim within the limits against d_hat (self.target.reason)
         elif self.last_mode not in ("healthy", "fault", "rudder") and (
                 self._saturation_alarm(mode, Theta[list(inputs)], u, abs(e_psi))
-                or self._no_trim(mode, Theta * e4, u, float(meas.v))):
+                or (self.estimator is None and self._no_trim(mode, Theta * e4, u, float(meas.v)))):
             status = STATUS_NOT_CONTROLLABLE
         self.last_Theta = Theta
+        if self.estimator is not None:
+            self.estimator.published(Theta)
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), cost, status)
 
     def _not_controllable(self, fault: FaultInfo) -> Command:
@@ -389,8 +446,62 @@ class TubeMPC:
         Theta = np.array([0.0, 0.0, self.s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
         self.last_Theta = Theta
         self.sat_errors.clear()
+        if self.estimator is not None:
+            self.estimator.published(Theta)
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), 0.0,
                        STATUS_NOT_CONTROLLABLE)
+
+    def _steady_target(self, mode: _Mode, fault: FaultInfo, u: float, e4: np.ndarray) -> "Target":
+        """The steady-state target against d_hat for this mode: heading held (e_psi = r = 0), the sway
+        speed v and the optimised inputs Theta_t of least weighted cost (docs/ftmpc.md, Offset-free).
+
+        min 1/2 (q_v v^2 + Theta_t' R_Theta Theta_t)  s.t. the sway and yaw rows of eq. (4) with d = d_hat
+        vanish at z = (0, v, 0); the rows are affine in Theta and nonlinear in v (|v| v damping), solved
+        by Gauss-Newton on the equality-constrained least-norm step (3-6 iterations; with one input left
+        it is Newton on the square system). A solution beyond the tightened bounds, or none, is handed to
+        ``disturbance_estimator.steady_state_target`` (v free, bounded least squares), which gives the
+        closest trim and the reason; ``exists`` is False then. Recomputed only when the mode changes, d_hat
+        moves by ``TARGET_D_TOL`` or u by ``TARGET_U_TOL``."""
+        d = self.d_hat
+        key = self._target_key
+        name = self.last_mode
+        if key is not None and key[0] == name and abs(u - key[1]) <= TARGET_U_TOL \
+                and abs(d[1] - key[2]) <= TARGET_D_TOL and abs(d[2] - key[3]) <= TARGET_D_TOL:
+            return self.target
+        self._target_key = (name, u, float(d[1]), float(d[2]))
+        inputs, m = list(mode.inputs), len(mode.inputs)
+        Theta = np.array([0.0, 0.0, self.s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
+        w = np.concatenate([[self.s.q_v], np.diag(mode.R_Theta)])
+        x = np.concatenate([[0.0], np.zeros(m)])
+        ok = False
+        for _ in range(8):
+            Theta[inputs] = x[1:]
+            f, Jz, JT = self.lateral.jac_d(np.array([0.0, x[0], 0.0]), Theta * e4, u, d)
+            r = np.array(f).ravel()[1:3]
+            J = np.column_stack([np.array(Jz)[1:3, 1], np.array(JT)[1:3, inputs] * mode.eff])
+            Winv_Jt = J.T / w[:, None]
+            S = J @ Winv_Jt
+            if not np.all(np.isfinite(S)) or abs(np.linalg.det(S)) < 1e-18:
+                break
+            x_new = Winv_Jt @ np.linalg.solve(S, J @ x - r)
+            step = np.max(np.abs(x_new - x))
+            x = x_new
+            if step < 1e-9:
+                ok = True
+                break
+        else:
+            ok = step < 1e-6
+        lb, ub = mode.tube.lb, mode.tube.ub
+        if ok and np.all(np.isfinite(x)) and np.all(x[1:] >= lb - 1e-9) and np.all(x[1:] <= ub + 1e-9):
+            self.target = Target(np.concatenate([[0.0, x[0], 0.0], x[1:]]), True, "")
+            return self.target
+        known = FaultInfo(fault.rudder_stuck, fault.alpha, float(e4[0]), float(e4[1]))
+        t = steady_state_target(d, u, self.s.T_m, known, self.p)
+        th = np.clip(t.Theta[inputs], lb, ub)
+        exists = t.exists and bool(np.all(np.abs(th - t.Theta[inputs]) <= 1e-9))
+        reason = t.reason or ("" if exists else "the trim needs more than the tube's tightened bounds leave")
+        self.target = Target(np.concatenate([[0.0, t.v, 0.0], th]), exists, reason)
+        return self.target
 
     def _no_trim(self, mode: _Mode, Theta_applied: np.ndarray, u: float, v: float) -> bool:
         """One optimised input left: True when holding a heading (r = 0) needs more than it can give.
@@ -495,14 +606,27 @@ class TubeMPC:
         H[:nU, :nU] += np.kron(np.diag(steps_per_move), R_stage)   # = Tb' blockdiag(R_stage) Tb
         H[-1, -1] += s.rho_terminal
         H = 0.5 * (H + H.T)
-        G = np.zeros((n_w, 3))
-        G[:-1] = WX.T @ L
+        # the linear term g = G q, q = [c, z_t, Theta_t]: (X'W)(L c - T_z z_t) - Q z_t at zb_0
+        # - Tb' blockdiag(R_stage) Theta_t (references: the steady-state target, docs/ftmpc.md)
+        G = np.zeros((n_w, 6 + m))
+        G[:-1, :3] = WX.T @ L
+        T_zW = WX.reshape(N, 3, nU + 3).sum(axis=0)             # T_z' W X, T_z = [I; ...; I]
+        G[:-1, 3:6] = -T_zW.T
+        G[nU:nU + 3, 3:6] -= self.Q
+        G[:nU, 6:] = -np.kron(steps_per_move[:, None], R_stage)
+        # the objective's constant 1/2 q' J q: 1/2 |L c - T_z z_t|_W^2 + 1/2 |z_t|_Q^2 + N/2 |Theta_t|_R_stage^2
+        J = np.zeros((6 + m, 6 + m))
+        J[:3, :3] = L.T @ WL
+        J[:3, 3:6] = -WL.reshape(N, 3, 3).sum(axis=0).T
+        J[3:6, :3] = J[:3, 3:6].T
+        J[3:6, 3:6] = W.sum(axis=0) + self.Q
+        J[6:, 6:] = N * R_stage
         # terminal set rows: zb_N - sigma <= b and zb_N + sigma >= -b
         A_g = np.zeros((6, n_w))
         A_g[:3, :-1] = A_g[3:, :-1] = X[-3:]
         A_g[:3, -1], A_g[3:, -1] = -1.0, 1.0
         k.A[:], k.B[:] = A.ravel(order="F"), B.ravel(order="F")
-        k.G[:], k.L_N[:], k.J_c[:] = G.ravel(order="F"), L[-3:].ravel(order="F"), (L.T @ WL).ravel(order="F")
+        k.G[:], k.L_N[:], k.J_c[:] = G.ravel(order="F"), L[-3:].ravel(order="F"), J.ravel(order="F")
         k.H[:], k.A_g[:] = H.ravel(order="F"), A_g.ravel(order="F")
         k.H_finite = bool(np.isfinite(H).all())
 
@@ -527,7 +651,9 @@ class TubeMPC:
                 "linearised_at": {k: (None if v.lin_key is None else list(v.lin_key)) for k, v in self.modes.items()},
                 "plans": {k: (None if v.plan is None else v.plan.tolist()) for k, v in self.modes.items()},
                 "znext": {k: (None if v.z_nominal_next is None else v.z_nominal_next.tolist())
-                          for k, v in self.modes.items()}}
+                          for k, v in self.modes.items()},
+                "estimator": None if self.estimator is None else self.estimator.to_dict(),
+                "fault_key": None if self._fault_key is None else list(self._fault_key)}
 
     def load(self, d: dict) -> None:
         self.last_Theta = np.array(d["last_Theta"])
@@ -537,6 +663,11 @@ class TubeMPC:
         self.sat_errors.clear()
         self.sat_errors.extend(d.get("sat_errors", []))
         self.last_mode = d.get("last_mode", "healthy")
+        if self.estimator is not None and d.get("estimator") is not None:
+            self.estimator.load(d["estimator"])
+            self.d_hat = self.estimator.d_hat.copy()
+        self._fault_key = None if d.get("fault_key") is None else tuple(d["fault_key"])
+        self._target_key = None          # recomputed at the next sample from the restored d_hat
         for k, v in self.modes.items():
             if k not in d["plans"]:
                 continue

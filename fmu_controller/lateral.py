@@ -103,21 +103,28 @@ class LateralModel:
 
     def __init__(self, params: AUVParameters, T: float):
         self.params, self.T = params, T
-        z, Theta, u = ca.SX.sym("z", 3), ca.SX.sym("Theta", 4), ca.SX.sym("u")
+        z, Theta, u, d = ca.SX.sym("z", 3), ca.SX.sym("Theta", 4), ca.SX.sym("u"), ca.SX.sym("d", 3)
         nu = ca.vertcat(u, z[1], z[2])
         tau = model.tau_from_Theta(u, Theta, params)
-        nu_dot = model.nu_dot(nu, tau, ca.DM.zeros(3), params)
+        nu_dot = model.nu_dot(nu, tau, d, params)
         f = ca.vertcat(z[2], nu_dot[1], nu_dot[2])  # e_psi' = r (eq. 1), v', r' (eq. 4)
-        self.f = ca.Function("f_lat", [z, Theta, u], [f])
-        self.jac = ca.Function("jac_lat", [z, Theta, u], [f, ca.jacobian(f, z), ca.jacobian(f, Theta)])
+        self.f_d = ca.Function("f_lat_d", [z, Theta, u, d], [f])
+        """f with a held disturbance d = [d_X, d_Y, d_N] (eq. 3): what the offset-free MPC predicts with"""
+        self.f = ca.Function("f_lat", [z, Theta, u], [self.f_d(z, Theta, u, ca.DM.zeros(3))])
+        self.jac = ca.Function("jac_lat", [z, Theta, u], [self.f(z, Theta, u), ca.jacobian(self.f(z, Theta, u), z),
+                                                          ca.jacobian(self.f(z, Theta, u), Theta)])
+        self.jac_d = ca.Function("jac_lat_d", [z, Theta, u, d], [f, ca.jacobian(f, z), ca.jacobian(f, Theta)])
         # one sampling period with RK4 (held inputs), and its Jacobians: discretise, then linearise
         zk, h = z, T / self.RK4_SUBSTEPS
         for _ in range(self.RK4_SUBSTEPS):
-            k1 = self.f(zk, Theta, u)
-            k2 = self.f(zk + h / 2 * k1, Theta, u)
-            k3 = self.f(zk + h / 2 * k2, Theta, u)
-            k4 = self.f(zk + h * k3, Theta, u)
+            k1 = self.f_d(zk, Theta, u, d)
+            k2 = self.f_d(zk + h / 2 * k1, Theta, u, d)
+            k3 = self.f_d(zk + h / 2 * k2, Theta, u, d)
+            k4 = self.f_d(zk + h * k3, Theta, u, d)
             zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.F_d = ca.Function("F_lat_d", [z, Theta, u, d], [zk])
+        """one sample of RK4 with the disturbance d held (the offset-free prediction)"""
+        zk = ca.substitute(zk, d, ca.DM.zeros(3))
         self.F = ca.Function("F_lat", [z, Theta, u], [zk])
         self.F_jac = ca.Function("F_lat_jac", [z, Theta, u],
                                  [zk, ca.densify(ca.jacobian(zk, z)), ca.densify(ca.jacobian(zk, Theta))])

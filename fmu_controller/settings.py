@@ -97,6 +97,16 @@ class MPCSettings:
                              "conventional MPC) or 'rudder_first' (all, the thrusters' split weight times "
                              "aux_weight: the paper's FTMPC)")
     """see ``fmu_controller.ftmpc`` (module doc) and docs/ftmpc.md, section "Actuator sets"."""
+    disturbance_estimation: bool = setting(False, "offset-free MPC: estimate the persistent disturbance d_hat "
+                                           "(observer of the augmented model) and use it in the prediction and the "
+                                           "steady-state target (the QP's references); the tube is built for the "
+                                           "estimate's error (docs/ftmpc.md, Offset-free)")
+    """one setting for FTMPC in all its modes and the MPC baselines alike (the same FMU)"""
+    estimator_time_constant: float = setting(2.0, "time constant of the disturbance observer's filter "
+                                             "(disturbance_estimation = true)", "s", 0.01, 1000.0)
+    estimator_rate_bar: tuple[float, float, float] = setting(
+        (0.1, 0.1, 0.1), "assumed bound on the rate of change of the persistent disturbance [N/s, N/s, N m/s]: "
+        "its tracking error after settling is time_constant times this (enters the tube's W)", fmu=None)
     aux_weight: float = setting(1e4, "factor on the thrusters' split weight while the rudder is healthy "
                                 "(actuators = rudder_first)", min=1.0, max=WEIGHT_MAX)
 
