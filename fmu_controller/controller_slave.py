@@ -8,7 +8,7 @@ inputs      x, y [m], psi [rad], u, v [m/s], r [rad/s], delta_R_meas [rad], psi_
             fault_T1_effectiveness, fault_T2_effectiveness [1] in [0, 1], default 1
             (applied T_i = effectiveness * command; 0 = dead thruster)
 outputs     T1, T2, T3 [N], delta_R_cmd [rad]; solve_time [s], cost [1], status (Integer, 0 = solved),
-            fault_detected (Boolean), fault_angle_est [rad]
+            fault_detected (Boolean), fault_angle_est [rad], T1_effectiveness_est, T2_effectiveness_est [1]
 parameters  Tm [N], horizon, sample_time [s], fault_tolerant, fault_info ("detect" | "oracle"),
             weights, disturbance bound d_bar_*, detection threshold and persistence,
             delay_compensation, and the prediction model's AUV parameters under the plant's names
@@ -17,9 +17,9 @@ parameters  Tm [N], horizon, sample_time [s], fault_tolerant, fault_info ("detec
 Swapping FTMPC.fmu for BFTC.fmu in a system needs no other change.
 
 fault_info = "detect": a stuck rudder (at a given angle or at its current one) is found by the
-rudder-angle residual detector; a thruster's loss of effectiveness is NOT detected (the
-controllers then assume effectiveness 1 and only their feedback acts on the resulting error;
-see docs/sweeps.md for what that gives).
+rudder-angle residual detector; a thruster's loss of effectiveness by the RLS estimator on the
+force residual (``effectiveness_estimator``; outputs ``T1_effectiveness_est``,
+``T2_effectiveness_est``), once the thruster is in use: an idle thruster cannot be observed.
 
 Loop timing: in co-simulation the command computed in doStep(t_k -> t_k + h) from the inputs
 at t_k reaches the plant at t_k + h (Jacobi coupling, and Gauss-Seidel with the plant stepped
@@ -87,6 +87,10 @@ class ControllerSlave(SafeSlave):
                      "or the demand beyond the actuators for long")
         self.declare("fault_detected", "output", False, "a rudder-stuck fault is known to the controller")
         self.declare("fault_angle_est", "output", 0.0, "estimated (or oracle) stuck rudder angle", "rad")
+        for k in (1, 2):
+            self.declare(f"T{k}_effectiveness_est", "output", 1.0,
+                         f"estimated effectiveness of thruster T{k} (RLS on the force residual): 1 until a loss is "
+                         f"detected, then the estimate in steps of 0.05; what the law uses with fault_info = detect", "1")
         self.declare("rudder_sensor_fault", "output", False,
                      f"delta_R_meas lies outside the rudder range [delta_R_min, delta_R_max] (+-{RUDDER_SENSOR_TOL:g} rad):"
                      " a sensor fault, not a stuck rudder; the last valid measurement is used meanwhile")
@@ -158,6 +162,7 @@ class ControllerSlave(SafeSlave):
         cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle, rudder_valid=rudder_valid)
         self.fault_detected = known.rudder_stuck
         self.fault_angle_est = known.alpha if known.rudder_stuck else 0.0
+        self.T1_effectiveness_est, self.T2_effectiveness_est = self._supervisor.effectiveness_estimate
         self.T1, self.T2, self.T3, self.delta_R_cmd = cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd
         self.cost, self.status = float(cmd.cost), int(cmd.status)
         self.solve_time = time.perf_counter() - start

@@ -111,6 +111,10 @@ class EffectivenessEstimator:
         self.reported = np.ones(2)
         self.observable = np.zeros(2, dtype=bool)
         self.nu_prev: np.ndarray | None = None
+        self._mask = np.ones(4)
+        self._step = self._make_step()
+        self._step.args[3][:] = 1.0        # the mask: b_Y, b_N always active
+        self._cap_all = float(np.max(settings.P0))
 
     @property
     def estimate(self) -> np.ndarray:
@@ -155,28 +159,89 @@ class EffectivenessEstimator:
         self.observable = np.sqrt(self.var) >= s.excitation_std
         rudder_follows = abs(delta_R_meas - cmd[3]) <= s.rudder_residual_tol
         if rudder_follows or rudder_known_stuck:
-            Theta = np.array([T12[0], T12[1], cmd[2], delta_R_meas])
-            y = self.residual(self.nu_prev, nu, Theta)[1:] / np.asarray(s.sigma)
-            self._rls(self._regressor(T12) / np.asarray(s.sigma)[:, None], y)
+            self._step_rls(nu, np.array([T12[0], T12[1], cmd[2], delta_R_meas]))
         self.nu_prev = nu
         self._detect(t)
         return self.reported.copy()
 
+    def _step_rls(self, nu: np.ndarray, Theta: np.ndarray) -> None:
+        """The residual and one masked RLS step as one buffered CasADi function (``_make_step``);
+        the eigenvalue cap in numpy, only when Gershgorin's bound says it may bind."""
+        f = self._step
+        a = f.args[3]
+        a[0], a[1] = self.observable
+        f.args[0][:], f.args[1][:], f.args[2][:] = self.nu_prev, nu, Theta
+        f.args[4][:], f.args[5][:] = self.theta, self.P.ravel(order="F")
+        f()
+        self.theta = f.res[0].copy()
+        Pa = f.res[1].reshape(4, 4, order="F")
+        cap = self._cap_all if a[0] and a[1] else np.diag(self.P_max)[a > 0].max()
+        if f.res[2][0] > cap or f.res[2][1] < 1e-12:
+            act = np.flatnonzero(a)
+            w, V = np.linalg.eigh(Pa[np.ix_(act, act)])
+            Pa = Pa.copy()
+            Pa[np.ix_(act, act)] = (V * np.clip(w, 1e-12, cap)) @ V.T
+        aa = np.outer(a, a)
+        self.P = np.where(aa > 0, Pa, self.P)
+
+    def _make_step(self):
+        """(nu_prev, nu, Theta, a, theta, P) -> (theta+, P+ on the active block, [Gershgorin bound, min active
+        diagonal]): ``_rls`` on the scaled sway/yaw residual rows, written once in CasADi."""
+        import casadi as ca
+        from fmu_controller.lateral import BufferedFunction
+        nu0, nu1, Th, a, th = (ca.SX.sym(n, 3 if n.startswith("nu") else 4) for n in ("nu0", "nu1", "Th", "a", "th"))
+        P = ca.SX.sym("P", 4, 4)
+        sig = np.asarray(self.s.sigma, dtype=float)
+        y = self.residual._res.f(nu0, nu1, Th, ca.DM.zeros(3))[1:] / sig
+        p = self.p
+        Phi = ca.vertcat(ca.horzcat(Th[0], Th[1], 1.0, 0.0), ca.horzcat(p.L1 * Th[0], -p.L2 * Th[1], 0.0, 1.0))
+        Phi = ca.vertcat(Phi[0, :] / sig[0], Phi[1, :] / sig[1])
+        y = y - ca.mtimes(Phi, (1 - a) * th)
+        Ph = Phi * ca.repmat(a.T, 2, 1)
+        aa = ca.mtimes(a, a.T)
+        Pa = P * aa
+        PPh = ca.mtimes(Pa, Ph.T)
+        lam = self.s.forgetting
+        S = ca.mtimes(Ph, PPh) + lam * ca.DM.eye(2)
+        K = ca.mtimes(PPh, ca.inv(S))
+        th_new = th + ca.mtimes(K, y - ca.mtimes(Ph, th))
+        Pn = (Pa - ca.mtimes(K, PPh.T)) / lam
+        Pn = 0.5 * (Pn + Pn.T)
+        gersh = ca.mmax(ca.sum2(ca.fabs(Pn)))
+        dmin = ca.mmin(ca.diag(Pn) + (1 - a) * 1e30)
+        fn = ca.Function("eff_rls", [nu0, nu1, Th, a, th, P], [th_new, ca.densify(Pn), ca.vertcat(gersh, dmin)])
+        return BufferedFunction(fn)
+
     def _rls(self, Phi: np.ndarray, y: np.ndarray) -> None:
-        """One RLS step with forgetting on the active parameters (frozen: unexcited thrusters)."""
-        act = [i for i in range(2) if self.observable[i]] + [2, 3]
-        frozen = [i for i in range(2) if not self.observable[i]]
-        y = y - Phi[:, frozen] @ self.theta[frozen]
-        Ph, Pa = Phi[:, act], self.P[np.ix_(act, act)]
-        S = self.s.forgetting * np.eye(2) + Ph @ Pa @ Ph.T
-        K = np.linalg.solve(S, Ph @ Pa).T                       # (n_act, 2)
-        self.theta[act] += K @ (y - Ph @ self.theta[act])
-        Pa = (Pa - K @ Ph @ Pa) / self.s.forgetting
+        """One RLS step with forgetting on the active parameters (frozen: unexcited thrusters).
+
+        Masked rather than indexed (this runs every sample): the frozen parameters' regressor
+        columns are zeroed and their covariance rows and columns left out of the update, which is
+        the update of the active block alone. The covariance is capped at P0's largest eigenvalue
+        (no wind-up); the eigen-decomposition runs only when Gershgorin's bound says the cap may bind.
+        """
+        a = self._mask
+        a[0], a[1] = self.observable
+        y = y - Phi @ ((1.0 - a) * self.theta)
+        Ph = Phi * a
+        aa = np.outer(a, a)
+        Pa = self.P * aa
+        PPh = Pa @ Ph.T                                          # (4, 2)
+        S = Ph @ PPh
+        S[0, 0] += self.s.forgetting
+        S[1, 1] += self.s.forgetting
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        Sinv = np.array([[S[1, 1], -S[0, 1]], [-S[1, 0], S[0, 0]]]) / det
+        K = PPh @ Sinv                                           # (4, 2), zero rows for frozen parameters
+        self.theta += K @ (y - Ph @ self.theta)
+        Pa = (Pa - K @ PPh.T) / self.s.forgetting
         Pa = 0.5 * (Pa + Pa.T)
-        w, V = np.linalg.eigh(Pa)                               # cap: no wind-up where nothing is learnt
-        cap = np.diag(self.P_max)[act].max()
-        Pa = (V * np.clip(w, 1e-12, cap)) @ V.T
-        self.P[np.ix_(act, act)] = Pa
+        cap = self._cap_all if a[0] and a[1] else np.diag(self.P_max)[a > 0].max()
+        if np.abs(Pa).sum(axis=1).max() > cap or np.diag(Pa)[a > 0].min() < 1e-12:
+            w, V = np.linalg.eigh(Pa[np.ix_(a > 0, a > 0)])
+            act = np.flatnonzero(a)
+            Pa[np.ix_(act, act)] = (V * np.clip(w, 1e-12, cap)) @ V.T
+        self.P = np.where(aa > 0, Pa, self.P)
 
     def _detect(self, t: float) -> None:
         s, e = self.s, self.estimate

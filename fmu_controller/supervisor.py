@@ -7,7 +7,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from auv_model.parameters import TABLE1
+
 from fmu_controller.detection import RudderStuckDetector
+from fmu_controller.effectiveness_estimator import EffectivenessEstimator, EffectivenessEstimatorSettings
 from fmu_controller.signals import Command, FaultInfo, Measurement
 
 
@@ -18,16 +21,21 @@ class Supervisor:
     fault_info "oracle": the fault flags, the stuck angle and the thruster effectiveness come
     from outside (the paper's assumption). An oracle "rudder stuck at its current angle" is
     latched here at the measured angle (``delta_R_meas``) of the sample at which it first
-    arrives. "detect": the rudder fault comes from the residual detector; thruster faults are
-    not detected (the law assumes effectiveness 1). With ``fault_tolerant`` False the law is
-    always told the actuators are healthy (the conventional controller), though detection is
-    still reported.
+    arrives. "detect": the rudder fault comes from the residual detector, the thrusters'
+    effectiveness from ``thrusters`` (RLS on the force residual, ``effectiveness_estimator``):
+    1 until a loss is detected, then the estimate in steps of 0.05, so the law switches modes on the
+    estimate as it does on the oracle. The thruster estimator runs in both modes (its ``reported``
+    values are the FMUs' ``T*_effectiveness_est`` outputs) but informs the law only in "detect".
+    With ``fault_tolerant`` False the law is always told the actuators are healthy (the
+    conventional controller), though detection is still reported.
     """
 
     law: object
     fault_info: str = "detect"
     fault_tolerant: bool = True
     detector: RudderStuckDetector = field(default_factory=RudderStuckDetector)
+    thrusters: EffectivenessEstimator | None = None
+    """None: made at the first sample with T_m from the law's settings (``law.s.T_m``, else 0)"""
     oracle_latched_alpha: float | None = None
     last_valid_rudder: float = 0.0
 
@@ -45,13 +53,35 @@ class Supervisor:
         else:
             meas = replace(meas, delta_R_meas=self.last_valid_rudder)
             detected = self.detector.detected
+        if self.thrusters is None:
+            self.thrusters = self._make_thrusters()
         if self.fault_info == "oracle":
             known = self._oracle(meas, oracle)
+            self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, known.rudder_stuck)
         else:
-            known = FaultInfo(detected, self.detector.alpha_est if detected else 0.0)
+            e = self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, detected)
+            known = FaultInfo(detected, self.detector.alpha_est if detected else 0.0, float(e[0]), float(e[1]))
         cmd = self.law.step(meas, psi_ref, known if self.fault_tolerant else FaultInfo())
         self.detector.published(cmd.delta_R_cmd)
+        self.thrusters.published((cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd))
         return cmd, known
+
+    def _make_thrusters(self) -> EffectivenessEstimator:
+        """The thruster estimator on the law's prediction model, its Tm and its command delay."""
+        settings = getattr(self.law, "s", None)
+        T_m = getattr(self.law, "Tm", None)
+        T_m = float(T_m if T_m is not None else getattr(settings, "T_m", 0.0))
+        delay = 2 if getattr(settings, "delay_compensation", True) else 1
+        return EffectivenessEstimator(EffectivenessEstimatorSettings(
+            sample_time=float(getattr(settings, "sample_time", getattr(self.law, "T", 0.01))), command_delay=delay),
+            getattr(self.law, "p", None) or TABLE1, T_m)
+
+    @property
+    def effectiveness_estimate(self) -> tuple[float, float]:
+        """[e1, e2] as the thruster estimator reports them (1 until a loss is detected)."""
+        if self.thrusters is None:
+            return (1.0, 1.0)
+        return (float(self.thrusters.reported[0]), float(self.thrusters.reported[1]))
 
     def _oracle(self, meas: Measurement, oracle: FaultInfo) -> FaultInfo:
         if oracle.rudder_stuck_at_current:
@@ -65,10 +95,15 @@ class Supervisor:
 
     def to_dict(self) -> dict:
         return {"detector": self.detector.to_dict(), "law": self.law.to_dict(),
+                "thrusters": None if self.thrusters is None else self.thrusters.to_dict(),
                 "oracle_latched_alpha": self.oracle_latched_alpha, "last_valid_rudder": self.last_valid_rudder}
 
     def load(self, d: dict) -> None:
         self.detector.load(d["detector"])
         self.law.load(d["law"])
+        if d.get("thrusters") is not None:
+            if self.thrusters is None:
+                self.thrusters = self._make_thrusters()
+            self.thrusters.load(d["thrusters"])
         self.oracle_latched_alpha = d.get("oracle_latched_alpha")
         self.last_valid_rudder = float(d.get("last_valid_rudder", 0.0))
