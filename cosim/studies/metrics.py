@@ -17,6 +17,14 @@ Definitions (SI and radians inside, degrees only in the reported names ending in
   (no yaw authority left, or the demand beyond the actuators for long); ``controllable`` is
   true when there is none.
 
+* thruster fault detection (``thruster_detection``, with the controller outputs
+  ``T*_effectiveness_est``: 1 until the controller's estimator declares a loss, then its estimate):
+  ``T{k}_detection_delay_s``, first time at or after the fault at which the estimate is below 1,
+  minus the fault time (None: never), for a thruster that lost effectiveness;
+  ``T{k}_effectiveness_error``, |estimate at the end - true effectiveness| (the true value 1
+  for a healthy thruster); ``thruster_false_alarm``, true when a healthy thruster (or any thruster
+  before the fault) was reported below 1.
+
 A metric whose signals the run does not have is left out; None means "never" (no settling,
 no detection).
 
@@ -44,7 +52,7 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
-__all__ = ["ssa", "fault_time", "controller_metrics", "fault_effect", "summarize", "format_table",
+__all__ = ["ssa", "fault_time", "controller_metrics", "thruster_detection", "fault_effect", "summarize", "format_table",
            "SETTLE_BAND_DEG", "RECOVERY_BAND_DEG", "STEADY_WINDOW_S", "NOT_APPLICABLE"]
 
 SETTLE_BAND_DEG = 1.0
@@ -140,6 +148,39 @@ def controller_metrics(df, fault_t: Optional[float]) -> dict[str, Any]:
     return m
 
 
+def thruster_detection(df, fault_t: Optional[float], fault=None) -> dict[str, Any]:
+    """Detection delay, estimate error and false alarm of the thruster estimator (see the module doc).
+
+    ``fault``: the run's :class:`cosim.config.fault.Fault` (its ``T1_effectiveness``, ``T2_effectiveness``,
+    None for a healthy thruster), or None for a run without fault."""
+    t = df["time"].to_numpy(dtype=float)
+    t_f = math.inf if fault_t is None else float(fault_t)
+    after = t >= t_f - 1e-9
+    m: dict[str, Any] = {}
+    false_alarm = False
+    found = False
+    for k in (1, 2):
+        col = f"controller.T{k}_effectiveness_est"
+        if col not in df.columns:
+            continue
+        found = True
+        est = df[col].to_numpy(float)
+        true = getattr(fault, f"T{k}_effectiveness", None) if fault is not None else None
+        true = 1.0 if true is None else float(true)
+        low = est < 1.0 - 1e-12
+        if true < 1.0:
+            det = low & after
+            m[f"T{k}_detection_delay_s"] = _f(t[np.argmax(det)] - t_f) if det.any() else None
+            false_alarm |= bool((low & ~after).any())
+        else:
+            false_alarm |= bool(low.any())
+        m[f"T{k}_effectiveness_est_final"] = _f(est[-1])
+        m[f"T{k}_effectiveness_error"] = _f(abs(est[-1] - true))
+    if found:
+        m["thruster_false_alarm"] = false_alarm
+    return m
+
+
 def fault_effect(df, twin, fault_t: Optional[float]) -> dict[str, Optional[float]]:
     """The fault's effect on a run ``df``: its deviation from the fault-free ``twin`` (see the module doc).
 
@@ -199,6 +240,7 @@ def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupli
     def entry(name, df):
         fmu = case.controllers[name].fmu if name in case.controllers else None
         m = mark_not_applicable(controller_metrics(df, fault_t), fmu)
+        m.update(thruster_detection(df, fault_t, getattr(case, "fault", None)))
         m["fault_effect"] = fault_effect(df, twins[name], fault_t) if name in twins else None
         return {"label": labels.get(name, name), **m}
 

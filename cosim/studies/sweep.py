@@ -39,6 +39,13 @@ Axes (defaults from the base case where it has them):
     effectiveness      in [0, 1] for the T*_effectiveness faults     (default 0: dead)
     disturbance_scale  factor on the plant's dist_*_amp              (default 1; the controllers'
                        d_bar_* stay those of the base case: they are the design bound)
+    model_scale        factor on the controller's model coefficients ``MODEL_SCALED`` (hydrodynamic
+                       and rudder) against the plant's Table 1 (default 1: no mismatch)
+    bias_N, bias_Y     constant unknown yaw moment [N m] and sway force [N] on top of the case's
+                       disturbance, the plant's d_N / d_Y inputs set at t = 0 (default 0; kept in the twin)
+    disturbance_estimation  true | false: the offset-free MPC (``MPCSettings.disturbance_estimation``)
+                       for every FTMPC.fmu controller (ftmpc, mpc, mpc_all alike; BFTC has none);
+                       default: the FMU's (false)
 
 Each run's fault is a :class:`cosim.config.fault.Fault` made from its axes (so a value the
 fault cannot take, such as an angle past the rudder's range, is refused when the spec is
@@ -75,7 +82,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Literal, Mapping, Optional, Sequence, Union
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, StrictFloat
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr, StrictFloat
 
 from cosim import COSIM_DIR
 from auv_model.parameters import TABLE1
@@ -100,10 +107,18 @@ CONTROLLERS = {
 FAULT_INFO = ("oracle", "detect")
 FAULT_COMPONENTS = ("rudder_stuck", "rudder_stuck_at_current", "T1_effectiveness", "T2_effectiveness")
 AXES = ("controller", "fault_info", "fault_type", "rudder_stuck_angle_deg", "fault_time", "effectiveness",
-        "disturbance_scale")
-_NUMERIC = ("rudder_stuck_angle_deg", "fault_time", "effectiveness", "disturbance_scale")
+        "disturbance_scale", "model_scale", "bias_N", "bias_Y", "disturbance_estimation")
+_NUMERIC = ("rudder_stuck_angle_deg", "fault_time", "effectiveness", "disturbance_scale", "model_scale", "bias_N",
+            "bias_Y")
 _RANGES = {"rudder_stuck_angle_deg": (round(math.degrees(TABLE1.delta_R_min), 9), round(math.degrees(TABLE1.delta_R_max), 9)),
-           "fault_time": (0.0, math.inf), "effectiveness": (0.0, 1.0), "disturbance_scale": (0.0, math.inf)}
+           "fault_time": (0.0, math.inf), "effectiveness": (0.0, 1.0), "disturbance_scale": (0.0, math.inf),
+           "model_scale": (0.1, 10.0), "bias_N": (-100.0, 100.0), "bias_Y": (-100.0, 100.0)}
+_NEW_AXES = {"model_scale": 1.0, "bias_N": 0.0, "bias_Y": 0.0, "disturbance_estimation": None}
+"""Axes added with issue 12 and their neutral values: a run at the neutral value leaves the axis out of its
+parameters, so the keys (and stored results) of the specs written before stay what they were."""
+MODEL_SCALED = ("X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "X_uu", "Y_vv", "N_rr", "Y_uud", "N_uud")
+"""The prediction model's hydrodynamic (added mass, damping) and rudder coefficients that ``model_scale``
+multiplies in the controller (the plant keeps Table 1): model mismatch."""
 """Each numeric axis's range: the fault's (cosim.config.fault, eq. 6) or a physical one."""
 _TIMING = ("solve_time_mean_ms", "solve_time_median_ms", "solve_time_p99_ms")
 """Metrics that are wall-clock measurements (differ between any two runs)."""
@@ -132,7 +147,7 @@ class Spec:
 
 
 AxisName = Literal[AXES]
-AxisValue = Union[StrictStr, StrictFloat, StrictInt]
+AxisValue = Union[StrictBool, StrictStr, StrictFloat, StrictInt]
 
 
 class _Range(BaseModel):
@@ -190,6 +205,9 @@ def _check_value(axis: str, value: Any) -> Any:
         if not isinstance(value, str):
             raise SweepError(f"fault_type must be a string, not {value!r}")
         _fault_components(value)
+    elif axis == "disturbance_estimation":
+        if not isinstance(value, bool):
+            raise SweepError(f"disturbance_estimation must be true or false, not {value!r}")
     elif axis in _NUMERIC:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise SweepError(f"{axis} = {value!r} must be a finite number")
@@ -286,7 +304,7 @@ def _base_defaults(case: Case) -> dict[str, Any]:
     ctrl_params = case.fmus.get(CONTROLLER_INSTANCE, {}).get("parameters", {})
     d: dict[str, Any] = {"controller": "ftmpc", "fault_info": ctrl_params.get("fault_info", "detect"),
                          "fault_type": "none", "rudder_stuck_angle_deg": None, "fault_time": None,
-                         "effectiveness": 0.0, "disturbance_scale": 1.0}
+                         "effectiveness": 0.0, "disturbance_scale": 1.0, **_NEW_AXES}
     if case.fault is not None:
         d["fault_type"] = "+".join(case.fault.components)
         d["fault_time"] = case.fault.time
@@ -317,7 +335,7 @@ def _normalise(spec: Spec, point: Mapping[str, Any]) -> dict[str, Any]:
         if p[k] is not None:
             p[k] = float(round(float(p[k]), 9))
     run = {"case": spec.case.name, "stop_time": spec.stop_time, "coupling": spec.coupling}
-    run.update({k: p[k] for k in AXES})
+    run.update({k: p[k] for k in AXES if k not in _NEW_AXES or p[k] != _NEW_AXES[k]})
     if parts:
         run_fault(run)  # a run whose fault cannot happen (e.g. an angle beyond the rudder's range) fails here
     return run
@@ -388,18 +406,33 @@ def run_label(run: Mapping[str, Any]) -> str:
 def make_case(case: Case, run: Mapping[str, Any]) -> Case:
     """The base case with the run's stop time, disturbance scale, fault and controller."""
     fmus = copy.deepcopy(case.fmus)
+    k_model = run.get("model_scale") or 1.0
+    if k_model != 1.0:
+        ctrl = fmus.setdefault(CONTROLLER_INSTANCE, {}).setdefault("parameters", {})
+        for n in MODEL_SCALED:
+            ctrl[n] = float(ctrl.get(n, getattr(TABLE1, n))) * k_model
+    bias_events = [{"time": 0.0, "model": "plant", "variable": f"d_{ch}", "action": "override", "value": float(b)}
+                   for ch, b in (("N", run.get("bias_N") or 0.0), ("Y", run.get("bias_Y") or 0.0)) if b]
     scale = run["disturbance_scale"]
     plant = fmus.get("plant", {}).get("parameters", {})
     for ch in ("X", "Y", "N"):
         if f"dist_{ch}_amp" in plant:
             plant[f"dist_{ch}_amp"] = float(plant[f"dist_{ch}_amp"]) * scale
     fault = run_fault(run)
-    scenario = (parse_scenario({"description": f"sweep run: {fault.describe()}", "events": fault.events(
-        PLANT, CONTROLLER_INSTANCE), "end": run["stop_time"]}, None) if fault else None)
+    events = bias_events + (fault.events(PLANT, CONTROLLER_INSTANCE) if fault else [])
+    what = fault.describe() if fault else "no fault"
+    if bias_events:
+        what += f", bias d_N = {run.get('bias_N') or 0.0:g} N m, d_Y = {run.get('bias_Y') or 0.0:g} N"
+    scenario = (parse_scenario({"description": f"sweep run: {what}", "events": events, "end": run["stop_time"]}, None)
+                if events else None)
     controllers = dict(case.controllers)
     name = run["controller"]
     if name not in controllers:
         controllers[name] = CONTROLLERS[name]
+    estimation = run.get("disturbance_estimation")
+    if estimation is not None and controllers[name].fmu == "FTMPC":
+        controllers[name] = replace(controllers[name], parameters={**controllers[name].parameters,
+                                                                   "disturbance_estimation": bool(estimation)})
     return replace(case, fmus=fmus, scenario=scenario, fault=fault, stop_time=float(run["stop_time"]),
                    coupling=run["coupling"], controllers=controllers)
 
@@ -444,6 +477,7 @@ def run_point(run: Mapping[str, Any], system: System, fault_t: Optional[float],
         df = run_system(system)
         m = metrics.mark_not_applicable(metrics.controller_metrics(df, fault_t),
                                         system.fmu(CONTROLLER_INSTANCE).fmu)
+        m.update(metrics.thruster_detection(df, fault_t, run_fault(run)))
         m["fault_effect"] = metrics.fault_effect(df, run_system(fault_free(system)), fault_t)
         record.update(ok=True, metrics=m)
         if keep_trace:
@@ -1032,6 +1066,46 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     return 1 if result.failed else 0
 
 
+LOSS_TOL_DEG = 0.1
+"""FTMPC counts as worse than a baseline in max deviation or |steady offset| by more than this [deg] ..."""
+LOSS_TOL_REL = 0.1
+"""... and more than this fraction of the baseline's value (both must hold)."""
+BASELINES = ("mpc", "mpc_all", "bftc")
+
+
+def losing_cells(df, ours: str = "ftmpc", baselines: Sequence[str] = BASELINES):
+    """The cells (every axis but the controller; fault_info included) where ``ours`` is worse than a
+    baseline run in the same cell: not recovered where the baseline recovered, or a max heading
+    deviation or |steady offset| (against the fault-free twin) larger by more than ``LOSS_TOL_DEG``
+    and ``LOSS_TOL_REL``. One row per (cell, baseline, criterion) with both values."""
+    import pandas as pd
+
+    ok = df[df["ok"].astype(bool)].copy()
+    cell_axes = [a for a in AXES if a != "controller" and a in ok.columns]
+    for a in cell_axes:
+        ok[a] = ok[a].astype(object).where(ok[a].notna(), "-")
+    rows = []
+    for cell, g in ok.groupby(cell_axes, dropna=False):
+        mine = g[g["controller"] == ours]
+        if mine.empty:
+            continue
+        me = mine.iloc[0]
+        for _, b in g[g["controller"].isin(baselines)].iterrows():
+            checks = [("recovered", bool(b["recovered"]) and not bool(me["recovered"]), me["recovered"], b["recovered"])]
+            for col, f in (("max_heading_error_deg", abs), ("steady_offset_deg", abs)):
+                x, y = me[col], b[col]
+                if x is None or y is None or not (math.isfinite(x) and math.isfinite(y)):
+                    continue
+                worse = f(x) > f(y) + LOSS_TOL_DEG and f(x) > f(y) * (1 + LOSS_TOL_REL)
+                checks.append((col, worse, x, y))
+            for crit, worse, x, y in checks:
+                if worse:
+                    rows.append({**dict(zip(cell_axes, cell if isinstance(cell, tuple) else (cell,))),
+                                 "baseline": b["controller"], "criterion": crit, ours: x, "baseline_value": y,
+                                 "controllable": me.get("controllable")})
+    return pd.DataFrame(rows)
+
+
 def summary_text(result: SweepResult) -> str:
     df = result.table
     lines = [f"{len(df)} runs ({result.submitted} executed, {result.skipped} already done, {result.failed} failed)"]
@@ -1048,6 +1122,17 @@ def summary_text(result: SweepResult) -> str:
                                   "max_heading_error_deg": "median_max_dev_deg"})
         lines.append("fault effect against the fault-free twin: recovered = |psi - psi_twin| < 0.5 deg to the end")
         lines.append(agg.to_string(float_format=lambda x: f"{x:.3g}"))
+        if "ftmpc" in set(ok["controller"]) and set(BASELINES) & set(ok["controller"]):
+            lost = losing_cells(df)
+            if lost.empty:
+                lines.append("cells where FTMPC is worse than a baseline: none")
+            else:
+                varied = [c for c in lost.columns if c in AXES and lost[c].nunique() > 1] or \
+                    [c for c in lost.columns if c in AXES]
+                cols = varied + ["baseline", "criterion", "ftmpc", "baseline_value", "controllable"]
+                lines.append(f"cells where FTMPC is worse than a baseline ({len(lost)}; by > {LOSS_TOL_DEG} deg "
+                             f"and > {LOSS_TOL_REL:.0%}, or not recovered where the baseline recovered):")
+                lines.append(lost[cols].to_string(index=False, float_format=lambda x: f"{x:.3g}"))
     lines.append(f"table: {result.table_path}")
     return "\n".join(lines)
 
