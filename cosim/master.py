@@ -17,15 +17,14 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Optional, Sequence
 
 from cosim.cli.options import (
     CommandError,
     Console,
-    add_run_arguments,
+    run_parser,
     build_fmus,
     fail,
-    interruptible,
+    command,
     select_run,
 )
 from cosim.cli.results import write_runs
@@ -39,16 +38,15 @@ __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m cosim.master",
-        description="Run a case of the paper's simulation study (section 4) through the FMUs and write "
-                    "CSVs, summary.json and figures.",
-        epilog="Exit status: 0 success, 2 bad arguments or a bad case/scenario file, 1 a failed run, "
-               "130 interrupted (Ctrl-C; the previous results are left as they were).")
-    add_run_arguments(parser, out_help="output directory (default: results/<case>/ under the current directory); "
-                                       "replaced atomically when the run succeeds",
-                      fault_info_help="override the controllers' fault_info parameter: 'oracle' (the controller is "
-                                      "told the fault through its fault_rudder_* inputs) or 'detect' (its own detector)")
+    parser = run_parser(
+        "python -m cosim.master",
+        "Run a case of the paper's simulation study (section 4) through the FMUs and write CSVs, summary.json "
+        "and figures.",
+        out_help="output directory (default: results/<case>/ under the current directory); replaced atomically "
+                 "when the run succeeds",
+        fault_info_help="override the controllers' fault_info parameter: 'oracle' (the controller is told the "
+                        "fault through its fault_* inputs) or 'detect' (its own detector)",
+        quiet_help="no progress bar, no table, no FMU warnings (FMU errors and the final error are still shown)")
     parser.add_argument("--coupling", choices=COUPLINGS,
                         help="co-simulation coupling (default: the case's, else jacobi): 'jacobi' steps all FMUs "
                              "on the outputs at t; 'gauss-seidel' steps them in the case's order on the "
@@ -56,20 +54,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-twin", action="store_true",
                         help="do not run each controller's fault-free twin (the same system with the fault "
                              "events removed); summary.json's fault_effect is then null (about halves the time)")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress bar, no table, no FMU warnings (FMU errors and the final error are "
-                             "still shown)")
     return parser
 
 
-@interruptible
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Command-line entry point; returns the exit status."""
-    parser = _parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
-        return int(exc.code or 0)
+@command(_parser)
+def main(args) -> int:
+    """Command-line entry point (``main(argv=None)``); returns the exit status."""
 
     # ---- the case (form), the controllers, the options (exit 2), then the FMUs (exit 1)
     try:
