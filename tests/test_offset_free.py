@@ -1,0 +1,192 @@
+"""Offset-free (FT)MPC (MPCSettings.disturbance_estimation) and thruster fault detection in the
+supervisor (issue 12), in process through ``cosim.studies.closed_loop`` (the master's timing).
+
+Done-when figures: a constant unknown yaw moment of 3 N m (and 1 N of sway force) on top of
+eq. (38), the rudder stuck at 15 deg at 1.5 s: FTMPC's steady heading error (mean |e_psi| over
+the last 2 s of 12 s) below 0.1 deg with oracle and detected faults, T2 healthy or at half
+effectiveness, the prediction model 1x or 0.7x / 1.3x off the plant.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.studies.closed_loop import ActuatorFault, heading_error_deg, run
+from cosim.studies import metrics
+from estimation_runs import EQ38, BiasedDisturbance, scaled_params
+from fmu_controller import ftmpc as ftmpc_mod
+from fmu_controller.disturbance_estimator import steady_state_target
+from fmu_controller.effectiveness_estimator import EffectivenessEstimator
+from fmu_controller.ftmpc import MPCSettings, TubeMPC
+from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, FaultInfo
+from fmu_controller.supervisor import Supervisor
+from fmu_plant.plant import AUVPlantModel
+
+T_M = 50.0
+BIAS = (0.0, 1.0, 3.0)
+STEADY_BAND_DEG = 0.1
+STOP = 12.0
+
+
+@lru_cache(maxsize=None)
+def closed(fault_info="oracle", T2=1.0, k=1.0, estimation=True, bias=BIAS, alpha_deg=15.0, stop=STOP,
+           actuators="rudder_first", stuck=True) -> tuple[pd.DataFrame, Supervisor]:
+    law = TubeMPC(MPCSettings(horizon=10, T_m=T_M, actuators=actuators, disturbance_estimation=estimation),
+                  scaled_params(k))
+    sup = Supervisor(law, fault_info, True)
+    fault = ActuatorFault(1.5, alpha=math.radians(alpha_deg) if stuck else None, T2_effectiveness=T2)
+    df = run(sup, AUVPlantModel(disturbance=BiasedDisturbance(EQ38, bias)), stop, T_M, lambda s: 0.0, fault)
+    return df, sup
+
+
+def steady_error_deg(df: pd.DataFrame, window: float = 2.0) -> float:
+    e = heading_error_deg(df)
+    return float(np.mean(np.abs(e[df["time"].to_numpy() >= df["time"].iloc[-1] - window])))
+
+
+@pytest.mark.parametrize("fault_info", ["oracle", "detect"])
+@pytest.mark.parametrize("T2, k", [(1.0, 1.0), (0.5, 1.0), (1.0, 0.7), (0.5, 1.3)])
+def test_constant_yaw_moment_and_stuck_rudder_leave_no_steady_heading_error(fault_info, T2, k):
+    df, _ = closed(fault_info, T2, k)
+    assert steady_error_deg(df) < STEADY_BAND_DEG
+    assert (df["status"] != 2).all()
+
+
+def test_without_estimation_the_same_bias_leaves_an_offset():
+    """The comparison the setting is for: off, 3 N m leave ~0.08 deg; on, ~0.01 deg (and 5x less)."""
+    off, on = steady_error_deg(closed(estimation=False)[0]), steady_error_deg(closed()[0])
+    assert on < off / 4
+
+
+def test_steady_band_boundary():
+    """The band check itself, just inside and just outside 0.1 deg."""
+    t = np.arange(0.0, 4.0, 0.01)
+    for e, inside in ((0.0999, True), (0.1001, False)):
+        df = pd.DataFrame({"time": t, "psi": np.radians(np.full_like(t, e)), "psi_ref": 0.0})
+        assert (steady_error_deg(df) < STEADY_BAND_DEG) is inside
+
+
+def test_estimation_off_is_the_law_as_before():
+    """disturbance_estimation = false: y_t = 0 and d_hat = 0 in the kernel, the commands of the shipped law."""
+    a, _ = closed(estimation=False, bias=(0.0, 0.0, 0.0), stop=3.0)
+    law = TubeMPC(MPCSettings(horizon=10, T_m=T_M, actuators="rudder_first"))
+    assert law.estimator is None and law.tube_disturbance_bound().tolist() == [0.5, 0.3, 0.5]
+    assert np.isfinite(a[["T1", "T2", "delta_R_cmd"]].to_numpy()).all()
+
+
+def test_tube_is_built_for_the_estimate_error():
+    """W = 2 d_bar + tau rate_bar = (1.2, 0.8, 1.2); the fault mode's thrusters lose 1.2-1.5 N more."""
+    off = TubeMPC(MPCSettings(horizon=10, T_m=T_M, actuators="rudder_first"))
+    on = TubeMPC(MPCSettings(horizon=10, T_m=T_M, actuators="rudder_first", disturbance_estimation=True))
+    np.testing.assert_allclose(on.tube_disturbance_bound(), [1.2, 0.8, 1.2])
+    t_off, t_on = off.modes["fault"].tube, on.modes["fault"].tube
+    np.testing.assert_allclose(t_on.ub, [47.958, 47.505], atol=2e-3)
+    np.testing.assert_allclose(t_off.ub, [49.152, 48.972], atol=2e-3)
+    assert np.all(t_on.s_bar > 2.0 * t_off.s_bar)
+
+
+# ------------------------------------------------------------------ steady-state target
+def _law_with(fault: FaultInfo, d_hat=(0.0, 0.0, 0.0), u=2.718):
+    law = TubeMPC(MPCSettings(horizon=10, T_m=T_M, disturbance_estimation=True))
+    inputs, mode, law.last_mode, e4 = law._selection(fault)
+    law.d_hat = np.asarray(d_hat, dtype=float)
+    return law, law._steady_target(mode, fault, u, e4)
+
+
+def test_target_with_one_lateral_thruster_holds_the_heading_and_lets_the_sway_drift():
+    """T1 dead, rudder stuck at +15 deg: the lone T2 trims at ~18 N with v != 0 (docs/estimation.md)."""
+    fault = FaultInfo(True, math.radians(15.0), 0.0, 1.0)
+    law, target = _law_with(fault)
+    assert target.exists and target.y[0] == 0.0 and target.y[2] == 0.0
+    assert abs(target.y[1]) > 1e-3                      # sway drifts
+    assert abs(abs(target.y[3]) - 18.06) < 0.2          # T2 [N]
+
+
+def _lone_T1_boundary_deg():
+    """The stuck angle at which the lone T1 needs exactly its tightened limit (bisection on the
+    independent trim of disturbance_estimator)."""
+    law, _ = _law_with(FaultInfo(True, 0.0, 1.0, 0.0))
+    ub = law.mode((0,), (1.0,)).tube.ub[0]
+    lo, hi = 5.0, 25.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        t = steady_state_target(np.zeros(3), 2.718, T_M, FaultInfo(True, math.radians(mid), 1.0, 0.0))
+        lo, hi = (mid, hi) if abs(t.Theta[0]) < ub else (lo, mid)
+    return lo
+
+
+def test_target_exists_just_inside_and_not_just_outside_the_lone_thruster_limit():
+    a = _lone_T1_boundary_deg()
+    _, inside = _law_with(FaultInfo(True, math.radians(a - 0.3), 1.0, 0.0))
+    _, outside = _law_with(FaultInfo(True, math.radians(a + 0.3), 1.0, 0.0))
+    assert inside.exists and not outside.exists
+    assert "no trim" in outside.reason or "tightened" in outside.reason
+
+
+def test_no_trim_is_status_2():
+    """T2 dead and the rudder stuck at 30 deg with 3 N m against it: the lone T1 cannot trim."""
+    df, sup = closed("oracle", T2=0.0, alpha_deg=30.0, stop=4.0)
+    assert (df["status"].iloc[200:] == STATUS_NOT_CONTROLLABLE).any()
+    assert not sup.law.target.exists
+
+
+def test_target_is_recomputed_only_past_its_tolerance(monkeypatch):
+    fault = FaultInfo()
+    law, first = _law_with(fault, d_hat=(0.0, 0.0, 0.0))
+    calls, jac_d = [], law.lateral.jac_d
+
+    def counting(*args):
+        calls.append(1)
+        return jac_d(*args)
+    monkeypatch.setattr(law.lateral, "jac_d", counting)
+    inputs, mode, _, e4 = law._selection(fault)
+    law.d_hat = np.array([0.0, 0.0, ftmpc_mod.TARGET_D_TOL * 0.99])
+    assert law._steady_target(mode, fault, 2.718, e4) is first and not calls
+    law.d_hat = np.array([0.0, 0.0, ftmpc_mod.TARGET_D_TOL * 1.01])
+    assert law._steady_target(mode, fault, 2.718, e4) is not first and calls
+
+
+# ------------------------------------------------------------------ thruster detection
+def test_half_effective_T2_is_detected_once_in_use_and_estimated_within_10_percent():
+    """Case 1 detect: T2 at 0.5 from 1.5 s, when the rudder sticks and the thrusters take over."""
+    _, sup = closed("detect", T2=0.5)
+    delay = float(sup.thrusters.detection_time[1]) - 1.5
+    assert 0.0 < delay < 0.5
+    assert abs(sup.effectiveness_estimate[1] - 0.5) <= 0.05
+    assert sup.effectiveness_estimate[0] == 1.0
+
+
+@pytest.mark.parametrize("stuck", [False, True])
+def test_no_thruster_false_alarm_in_healthy_or_rudder_only_runs(stuck):
+    _, sup = closed("detect", stuck=stuck, stop=8.0)
+    assert not sup.thrusters.detected.any()
+    assert sup.effectiveness_estimate == (1.0, 1.0)
+
+
+def test_detection_just_below_and_just_above_the_threshold():
+    """The latch: an excited estimate just below 0.8 for ``persistence`` samples is a fault, just above is not."""
+    for e, detected in ((0.799, True), (0.801, False)):
+        est = EffectivenessEstimator()
+        est.observable[:] = True
+        est.theta[1] = e - 1.0
+        for k in range(est.s.persistence):
+            est._detect(0.01 * k)
+        assert bool(est.detected[1]) is detected
+        assert bool(est.reported[1] < 1.0) is detected
+
+
+def test_thruster_detection_metrics():
+    t = np.arange(0.0, 3.0, 0.01)
+    est = np.where(t >= 1.8, 0.5, 1.0)
+    df = pd.DataFrame({"time": t, "controller.T1_effectiveness_est": 1.0, "controller.T2_effectiveness_est": est})
+
+    class F:
+        T1_effectiveness, T2_effectiveness = None, 0.5
+    m = metrics.thruster_detection(df, 1.5, F())
+    assert abs(m["T2_detection_delay_s"] - 0.3) < 1e-9 and m["T2_effectiveness_error"] == 0.0
+    assert m["thruster_false_alarm"] is False
+    assert metrics.thruster_detection(df, None, None)["thruster_false_alarm"] is True
