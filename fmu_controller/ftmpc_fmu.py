@@ -38,7 +38,9 @@ class FTMPC(ControllerSlave):
                                d_bar=(self.d_bar_X, self.d_bar_Y, self.d_bar_N),
                                solver=self.solver, max_iter=int(self.max_iter),
                                delay_compensation=bool(self.delay_compensation),
-                               actuators=str(self.actuators), aux_weight=float(self.aux_weight))
+                               actuators=str(self.actuators), aux_weight=float(self.aux_weight),
+                               disturbance_estimation=bool(self.disturbance_estimation),
+                               estimator_time_constant=float(self.estimator_time_constant))
         law = TubeMPC(settings, self.model_parameters())
         for name, mode in law.modes.items():
             if mode.tube is None:

@@ -190,3 +190,39 @@ def test_thruster_detection_metrics():
     assert abs(m["T2_detection_delay_s"] - 0.3) < 1e-9 and m["T2_effectiveness_error"] == 0.0
     assert m["thruster_false_alarm"] is False
     assert metrics.thruster_detection(df, None, None)["thruster_false_alarm"] is True
+
+
+# ------------------------------------------------------------------ through the FMUs
+@pytest.mark.slow
+@pytest.mark.parametrize("fault_info", ["oracle", "detect"])
+def test_through_the_fmus_constant_yaw_moment_and_stuck_rudder(fault_info):
+    """FTMPC.fmu (rudder_first, disturbance_estimation = true) with the plant FMU's d_N = 3 N m,
+    d_Y = 1 N, eq. (38), the rudder stuck at 15 deg at 1.5 s and T2 at half effectiveness: steady
+    heading error below 0.1 deg; the outputs T*_effectiveness_est are there and report the loss."""
+    from cosim.fmus.builder import ensure_built
+    from cosim.hosting.instance import FmuInstance
+    from tests.test_controller_fmus import EQ38 as EQ38_PARAMS, MEAS, CMD
+
+    paths = ensure_built(["AUVPlant", "FTMPC"])
+    outs = CMD + ["status", "T1_effectiveness_est", "T2_effectiveness_est"]
+    h, alpha, rows = 0.01, math.radians(15.0), []
+    with FmuInstance(paths["AUVPlant"], "plant") as plant, FmuInstance(paths["FTMPC"], "controller") as ctrl:
+        plant.initialize(parameters=EQ38_PARAMS)
+        ctrl.initialize(parameters={"Tm": T_M, "horizon": 10, "actuators": "rudder_first", "fault_info": fault_info,
+                                    "disturbance_estimation": True})
+        for k in range(int(round(10.0 / h))):
+            t = k * h
+            y, c = plant.get(list(MEAS)), ctrl.get(outs)
+            stuck = t >= 1.5 - 1e-9
+            e2 = 0.5 if stuck else 1.0
+            plant.set({**{n: c[n] for n in CMD}, "rudder_stuck": stuck, "rudder_stuck_angle": alpha if stuck else 0.0,
+                       "T2_effectiveness": e2, "d_N": 3.0, "d_Y": 1.0})
+            ctrl.set({**{MEAS[n]: y[n] for n in MEAS}, "psi_ref": 0.0, "fault_rudder_stuck": stuck,
+                      "fault_rudder_stuck_angle": alpha if stuck else 0.0, "fault_T2_effectiveness": e2})
+            plant.do_step(t, h)
+            ctrl.do_step(t, h)
+            rows.append({"time": t, "psi": y["psi"], "psi_ref": 0.0, **c})
+    df = pd.DataFrame(rows)
+    assert steady_error_deg(df) < STEADY_BAND_DEG
+    assert df["T1_effectiveness_est"].iloc[-1] == 1.0
+    assert abs(df["T2_effectiveness_est"].iloc[-1] - 0.5) <= 0.05
