@@ -235,6 +235,9 @@ class TubeMPC:
                 command_delay=2 if settings.delay_compensation else 1, d_rate_bar=settings.estimator_rate_bar),
                 params, settings.T_m)
         self.d_hat = np.zeros(3)
+        z, Th, uu, dd = ca.SX.sym("z", 3), ca.SX.sym("Theta", 4), ca.SX.sym("u"), ca.SX.sym("d", 3)
+        self._trim_jac = BufferedFunction(ca.Function("trim_jac", [z, Th, uu, dd], [
+            ca.densify(o) for o in self.lateral.jac_d(z, Th, uu, dd)]))   # the target's rows, evaluated in place
         self.target = Target()
         self._target_key: tuple | None = None     # (mode name, u, d_Y, d_N) of the last target
         self._fault_key: tuple | None = None      # what was known of the actuators at the last sample
@@ -476,9 +479,12 @@ class TubeMPC:
         ok = False
         for _ in range(8):
             Theta[inputs] = x[1:]
-            f, Jz, JT = self.lateral.jac_d(np.array([0.0, x[0], 0.0]), Theta * e4, u, d)
-            r = np.array(f).ravel()[1:3]
-            J = np.column_stack([np.array(Jz)[1:3, 1], np.array(JT)[1:3, inputs] * mode.eff])
+            jb = self._trim_jac
+            jb.args[0][:], jb.args[1][:], jb.args[2][0], jb.args[3][:] = (0.0, x[0], 0.0), Theta * e4, u, d
+            jb()
+            r = jb.res[0][1:3]
+            Jz, JT = jb.res[1].reshape(3, 3, order="F"), jb.res[2].reshape(3, 4, order="F")
+            J = np.column_stack([Jz[1:3, 1], JT[1:3, inputs] * mode.eff])
             Winv_Jt = J.T / w[:, None]
             S = J @ Winv_Jt
             if not np.all(np.isfinite(S)) or abs(np.linalg.det(S)) < 1e-18:

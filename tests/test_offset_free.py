@@ -137,12 +137,15 @@ def test_no_trim_is_status_2():
 def test_target_is_recomputed_only_past_its_tolerance(monkeypatch):
     fault = FaultInfo()
     law, first = _law_with(fault, d_hat=(0.0, 0.0, 0.0))
-    calls, jac_d = [], law.lateral.jac_d
+    calls, jac = [], law._trim_jac
 
-    def counting(*args):
-        calls.append(1)
-        return jac_d(*args)
-    monkeypatch.setattr(law.lateral, "jac_d", counting)
+    class Counting:                      # the target's row evaluations, counted
+        args, res = jac.args, jac.res
+
+        def __call__(self):
+            calls.append(1)
+            jac()
+    monkeypatch.setattr(law, "_trim_jac", Counting())
     inputs, mode, _, e4 = law._selection(fault)
     law.d_hat = np.array([0.0, 0.0, ftmpc_mod.TARGET_D_TOL * 0.99])
     assert law._steady_target(mode, fault, 2.718, e4) is first and not calls
