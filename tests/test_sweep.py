@@ -81,6 +81,7 @@ def test_sweep_on_two_workers_gives_the_masters_results_run_by_run(small):
         system = validate_system(system, {f.name: describe(f.fmu) for f in system.fmus})
         df_run = run_system(system, run["coupling"])
         expected = metrics.controller_metrics(df_run, fault_t)
+        expected.update(metrics.thruster_detection(df_run, fault_t, sweep.run_fault(run)))
         expected["fault_effect"] = metrics.fault_effect(df_run, run_system(fault_free(system), run["coupling"]),
                                                         fault_t)
         stored = json.loads((result.out_dir / "runs" / f"{run['key']}.json").read_text())
