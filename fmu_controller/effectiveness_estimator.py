@@ -115,6 +115,13 @@ class EffectivenessEstimator:
         self._step = self._make_step()
         self._step.args[3][:] = 1.0        # the mask: b_Y, b_N always active
         self._cap_all = float(np.max(settings.P0))
+        # per excitation pattern (T1 observable, T2 observable): the covariance cap and the active
+        # block (None: all active), built once instead of every sample
+        self._caps, self._blocks = {}, {}
+        for key in ((True, True), (True, False), (False, True), (False, False)):
+            a = np.array([key[0], key[1], True, True], dtype=float)
+            self._caps[key] = float(np.diag(self.P_max)[a > 0].max())
+            self._blocks[key] = None if all(key) else np.outer(a, a) > 0
 
     @property
     def estimate(self) -> np.ndarray:
@@ -150,16 +157,21 @@ class EffectivenessEstimator:
         if self.nu_prev is None:
             self.nu_prev = nu
             return self.reported.copy()
-        s = self.s
-        cmd = model.saturate(self.commands.acting(), self.p)
-        T12 = cmd[:2]
+        s, p = self.s, self.p
+        # saturate (eq. 13) the command that acted, in scalars: this runs every sample
+        T1, T2, T3, dR = self.commands.acting_list()
+        T1 = min(max(T1, -p.T12_max), p.T12_max)
+        T2 = min(max(T2, -p.T12_max), p.T12_max)
+        T3 = min(max(T3, p.T3_min), p.T3_max)
+        dR = min(max(dR, p.delta_R_min), p.delta_R_max)
         lam = s.forgetting
-        self.mean = lam * self.mean + (1 - lam) * T12
-        self.var = lam * self.var + (1 - lam) * (T12 - self.mean) ** 2
-        self.observable = np.sqrt(self.var) >= s.excitation_std
-        rudder_follows = abs(delta_R_meas - cmd[3]) <= s.rudder_residual_tol
-        if rudder_follows or rudder_known_stuck:
-            self._step_rls(nu, np.array([T12[0], T12[1], cmd[2], delta_R_meas]))
+        mean, var, observable = self.mean, self.var, self.observable
+        for i, T in enumerate((T1, T2)):
+            mean[i] = lam * mean[i] + (1 - lam) * T
+            var[i] = lam * var[i] + (1 - lam) * (T - mean[i]) ** 2
+            observable[i] = math.sqrt(var[i]) >= s.excitation_std
+        if abs(delta_R_meas - dR) <= s.rudder_residual_tol or rudder_known_stuck:
+            self._step_rls(nu, (T1, T2, T3, delta_R_meas))
         self.nu_prev = nu
         self._detect(t)
         return self.reported.copy()
@@ -169,20 +181,21 @@ class EffectivenessEstimator:
         the eigenvalue cap in numpy, only when Gershgorin's bound says it may bind."""
         f = self._step
         a = f.args[3]
-        a[0], a[1] = self.observable
+        key = (bool(self.observable[0]), bool(self.observable[1]))
+        a[0], a[1] = key
         f.args[0][:], f.args[1][:], f.args[2][:] = self.nu_prev, nu, Theta
         f.args[4][:], f.args[5][:] = self.theta, self.P.ravel(order="F")
         f()
         self.theta = f.res[0].copy()
         Pa = f.res[1].reshape(4, 4, order="F")
-        cap = self._cap_all if a[0] and a[1] else np.diag(self.P_max)[a > 0].max()
+        cap, block = self._caps[key], self._blocks[key]
         if f.res[2][0] > cap or f.res[2][1] < 1e-12:
             act = np.flatnonzero(a)
             w, V = np.linalg.eigh(Pa[np.ix_(act, act)])
             Pa = Pa.copy()
             Pa[np.ix_(act, act)] = (V * np.clip(w, 1e-12, cap)) @ V.T
-        aa = np.outer(a, a)
-        self.P = np.where(aa > 0, Pa, self.P)
+        # the active block is updated; a frozen thruster's rows and columns keep their values
+        self.P = Pa.copy() if block is None else np.where(block, Pa, self.P)
 
     def _make_step(self):
         """(nu_prev, nu, Theta, a, theta, P) -> (theta+, P+ on the active block, [Gershgorin bound, min active
@@ -244,7 +257,8 @@ class EffectivenessEstimator:
         self.P = np.where(aa > 0, Pa, self.P)
 
     def _detect(self, t: float) -> None:
-        s, e = self.s, self.estimate
+        s, theta = self.s, self.theta
+        e = [min(1.0, max(0.0, 1.0 + float(theta[i]))) for i in range(2)]   # :attr:`estimate`, in scalars
         for i in range(2):
             if self.observable[i] and e[i] < s.threshold:
                 self.below[i] += 1

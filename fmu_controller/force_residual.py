@@ -113,9 +113,13 @@ class CommandHistory:
 
     def acting(self) -> np.ndarray:
         """The command that acted over the interval ending at this sample, shape (4,)."""
+        return np.array(self.acting_list())
+
+    def acting_list(self) -> list[float]:
+        """:meth:`acting` as a list of floats (for a caller that works in scalars)."""
         if len(self._queue) < self.delay:
-            return self.initial.copy()
-        return np.array(self._queue[0])
+            return self.initial.tolist()
+        return list(self._queue[0])
 
     def to_dict(self) -> dict:
         return {"queue": [list(c) for c in self._queue]}
