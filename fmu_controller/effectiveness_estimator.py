@@ -40,7 +40,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auv_model import model
 from auv_model.parameters import AUVParameters, TABLE1
 from fmu_controller.force_residual import CommandHistory, ForceResidual
 

@@ -390,7 +390,7 @@ class TubeMPC:
             self.d_hat = self.estimator.update(np.array([u, meas.v, meas.r]), float(meas.delta_R_meas), fault)
         if mode.tube is None:
             return self._not_controllable(fault)
-        k, m = mode.kernel, len(inputs)
+        k = mode.kernel
         x = k.x            # [z, Theta_on_way, u, e4, d_hat, y_t]
         x[0], x[1], x[2] = e_psi, meas.v, meas.r
         x[3:7] = Theta_on_way

@@ -8,8 +8,8 @@ Prints, from one run on this machine (with its load average, core count and Pyth
    doStep alone the floor of a doStep. ``AUVPlant.fmu`` is stepped the same way in alternating
    blocks (:mod:`cosim.studies.plant_speed`), so the plant's ratio is of one run and one load.
 2. **Per-FMU doStep in the co-simulation**: case 1 (disturbance eq. 38, rudder stuck at 15 deg at
-   1.5 s, oracle fault information) through the master with each controller, the controllers at
-   the bench's largest horizon: median and p99 of every instance's doStep (plant, guidance,
+   1.5 s, oracle fault information) through the master with each controller (BFTC added to the
+   case's three), the MPCs at the bench's largest horizon, after one short warm-up run: median and p99 of every instance's doStep (plant, guidance,
    controller), as multiples of the floor's doStep and of its cycle; the master's own time per step
    (every get and set included) and the real-time factor of the stepping loop (start-up apart).
 3. **FTMPC against IPOPT** on the same optimal control problem, per horizon, in closed loop
@@ -25,6 +25,7 @@ import math
 import os
 import platform
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -74,19 +75,27 @@ def co_simulation_section(horizon: int, floor_cycle: float, floor_do_step: float
     from cosim.engine.system import build_system
     from cosim.fmus.builder import FMUS, ensure_built
 
+    from cosim.studies.sweep import CONTROLLERS
+
     case = load_case("case1")
+    case = replace(case, controllers={**case.controllers, **{c: CONTROLLERS[c] for c in controllers
+                                                             if c not in case.controllers and c in CONTROLLERS}})
     chosen = [c for c in controllers if c in case.controllers]
     ensure_built([n for n in case.fmu_names(chosen) if n in FMUS])
     lines = [f"2. case 1 through the master (Jacobi, {case.stop_time:g} s in steps of {case.step:g} s, "
              f"fault_info = oracle, controllers at N = {horizon}): doStep per instance",
              f"   {'run':<8} {'instance':<10} {'median':>9} {'p99':>8} {'x floor doStep':>14} {'x floor cycle':>13}"]
     summary = []
-    for c in chosen:
+
+    def system_of(c):
         overrides = {"fault_info": "oracle"}
         if case.controllers[c].fmu == "FTMPC":
             overrides["horizon"] = horizon
-        system = build_system(case, c, overrides)
-        timing = run_system(system).attrs["run"]
+        return build_system(case, c, overrides)
+
+    run_system(replace(system_of(chosen[0]), stop_time=2.0))   # warm-up (imports, caches), not reported
+    for c in chosen:
+        timing = run_system(system_of(c)).attrs["run"]
         for name, t in timing.do_step_s.items():
             ms = np.asarray(t) * 1e3
             med = float(np.median(ms))
