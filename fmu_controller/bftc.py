@@ -120,7 +120,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -129,68 +129,49 @@ import numpy as np
 from auv_model import model
 from auv_model.integrate import rk4_step
 from auv_model.parameters import AUVParameters, TABLE1
+from fmu_common.settings import check_ranges, setting
 from fmu_controller.lateral import BufferedFunction
 from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, STATUS_SOLVED, Command, FaultInfo, Measurement
 
-__all__ = ["BFTCGains", "BacksteppingFTC", "GAIN_DOCS", "allocate", "region_gradient", "box_least_squares"]
+__all__ = ["BFTCGains", "BacksteppingFTC", "GAIN_MAX", "allocate", "region_gradient", "box_least_squares"]
+
+GAIN_MAX = 1e9
+"""Largest value of a BFTC gain accepted (a plausibility bound, far above any useful gain)."""
 
 
 @dataclass(frozen=True)
 class BFTCGains:
-    """Gains of the BFTC law (see the module docstring for the equations and the choice)."""
+    """Gains of the BFTC law (see the module docstring for the equations and the choice), declared
+    once with doc, unit and range (:func:`fmu_common.settings.setting`); BFTC.fmu's parameters are
+    generated from these fields. Gains that must be strictly positive are also refused at 0."""
 
-    k1: float = 2.0
-    k2: float = 10.0
-    region: float = math.radians(0.1)
-    eps: float = 0.05
-    gamma_d: float = 20.0
-    sigma_d: float = 5e-3
-    d_max: float = 10.0
-    gamma_f: float = 100.0
-    sigma_f: float = 2e-4
-    theta_max: float = 67.0
-    k_aux: float = 2.0
-    k_v: float = 0.0
-    w_sway: float = 0.01
-    reg: float = 1e-4
-    sat_tol: float = 0.5
-    sat_alarm_time: float = 1.0
-    delay_compensation: bool = True
+    k1: float = setting(2.0, "heading-loop gain k1: virtual yaw rate alpha0 = -k1 s(e)", "1/s", 0.0, GAIN_MAX)
+    k2: float = setting(10.0, "yaw-rate-loop gain k2 (z2 = r - alpha)", "1/s", 0.0, GAIN_MAX)
+    region: float = setting(math.radians(0.1), "half-width b of the heading region |e| <= b without heading "
+                            "correction", "rad", 0.0, math.pi)
+    eps: float = setting(0.05, "boundary layer eps of the robust term D_hat tanh(z2/eps)", "rad/s", 0.0, GAIN_MAX)
+    gamma_d: float = setting(20.0, "adaptation gain gamma_d of the disturbance bound D_hat [N.m/rad]", None,
+                             0.0, GAIN_MAX)
+    sigma_d: float = setting(5e-3, "sigma-modification of D_hat [rad/(N.m.s)]", None, 0.0, GAIN_MAX)
+    d_max: float = setting(10.0, "upper projection bound of D_hat", "N.m", 0.0, 1e5)
+    gamma_f: float = setting(100.0, "adaptation gain gamma_f of the fault-induced yaw moment theta_hat [N.m/rad]",
+                             None, 0.0, GAIN_MAX)
+    sigma_f: float = setting(2e-4, "sigma-modification of theta_hat [rad/(N.m.s)]", None, 0.0, GAIN_MAX)
+    theta_max: float = setting(67.0, "projection bound |theta_hat| <= theta_max", "N.m", 0.0, 1e5)
+    k_aux: float = setting(2.0, "decay rate of the saturation auxiliary system chi", "1/s", 0.0, GAIN_MAX)
+    k_v: float = setting(0.0, "sway damping demand Y_d = -k_v v [N.s/m] (0: pure yaw moment)", "kg/s", 0.0, GAIN_MAX)
+    w_sway: float = setting(0.01, "allocation weight of the side-force error against the yaw-moment error "
+                            "[(N.m/N)^2]", "1", 0.0, GAIN_MAX)
+    reg: float = setting(1e-4, "allocation regularisation on the normalised actuator commands", "1", 0.0, GAIN_MAX)
+    sat_tol: float = setting(0.5, "moment deficit above which the allocation counts as saturated", "N.m", 0.0, 1e5)
+    sat_alarm_time: float = setting(1.0, "saturation lasting longer than this sets status = 2", "s", 0.0, 1e6)
+    delay_compensation: bool = setting(True, "predict the state one sample ahead with the command on its way")
 
     def __post_init__(self):
-        positive = ("k1", "k2", "eps", "gamma_d", "gamma_f", "k_aux", "reg", "sat_tol")
-        nonneg = ("region", "sigma_d", "d_max", "sigma_f", "theta_max", "k_v", "w_sway", "sat_alarm_time")
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name == "delay_compensation":
-                continue
-            if not math.isfinite(v):
-                raise ValueError(f"BFTC gain {f.name} = {v!r} is not finite")
-            if f.name in positive and not v > 0:
-                raise ValueError(f"BFTC gain {f.name} = {v!r} must be > 0")
-            if f.name in nonneg and v < 0:
-                raise ValueError(f"BFTC gain {f.name} = {v!r} must be >= 0")
-
-
-GAIN_DOCS: dict[str, tuple[str | None, str]] = {
-    "k1": ("1/s", "heading-loop gain k1: virtual yaw rate alpha0 = -k1 s(e)"),
-    "k2": ("1/s", "yaw-rate-loop gain k2 (z2 = r - alpha)"),
-    "region": ("rad", "half-width b of the heading region |e| <= b without heading correction"),
-    "eps": ("rad/s", "boundary layer eps of the robust term D_hat tanh(z2/eps)"),
-    "gamma_d": (None, "adaptation gain gamma_d of the disturbance bound D_hat [N.m/rad]"),
-    "sigma_d": (None, "sigma-modification of D_hat [rad/(N.m.s)]"),
-    "d_max": ("N.m", "upper projection bound of D_hat"),
-    "gamma_f": (None, "adaptation gain gamma_f of the fault-induced yaw moment theta_hat [N.m/rad]"),
-    "sigma_f": (None, "sigma-modification of theta_hat [rad/(N.m.s)]"),
-    "theta_max": ("N.m", "projection bound |theta_hat| <= theta_max"),
-    "k_aux": ("1/s", "decay rate of the saturation auxiliary system chi"),
-    "k_v": ("kg/s", "sway damping demand Y_d = -k_v v [N.s/m] (0: pure yaw moment)"),
-    "w_sway": ("1", "allocation weight of the side-force error against the yaw-moment error [(N.m/N)^2]"),
-    "reg": ("1", "allocation regularisation on the normalised actuator commands"),
-    "sat_tol": ("N.m", "moment deficit above which the allocation counts as saturated"),
-    "sat_alarm_time": ("s", "saturation lasting longer than this sets status = 2"),
-    "delay_compensation": (None, "predict the state one sample ahead with the command on its way"),
-}
+        check_ranges(self)
+        for name in ("k1", "k2", "eps", "gamma_d", "gamma_f", "k_aux", "reg", "sat_tol"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"BFTC gain {name} = {getattr(self, name)!r} must be > 0")
 
 
 def region_gradient(e: float, b: float) -> tuple[float, float]:

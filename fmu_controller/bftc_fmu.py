@@ -17,7 +17,7 @@ from dataclasses import fields
 
 from pythonfmu import DefaultExperiment
 
-from fmu_controller.bftc import GAIN_DOCS, BacksteppingFTC, BFTCGains
+from fmu_controller.bftc import BacksteppingFTC, BFTCGains
 from fmu_controller.controller_slave import ControllerSlave
 
 
@@ -28,12 +28,7 @@ class BFTC(ControllerSlave):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
 
     def declare_law_parameters(self) -> None:
-        defaults = BFTCGains()
-        for f in fields(BFTCGains):
-            unit, text = GAIN_DOCS[f.name]
-            value = getattr(defaults, f.name)
-            self.declare(f.name, "parameter", value if isinstance(value, bool) else float(value),
-                         f"BFTC: {text}", unit)
+        self.declare_settings(BFTCGains, prefix="BFTC: ")
 
     def make_law(self):
         gains = BFTCGains(**{f.name: getattr(self, f.name) for f in fields(BFTCGains)})

@@ -47,11 +47,41 @@ from dataclasses import dataclass
 import numpy as np
 
 from auv_model import model
+from fmu_common.settings import check_ranges, setting
 
-__all__ = ["GuidanceOutput", "HeadingGuidance", "HeadingSwitchGuidance", "LOSGuidance",
+__all__ = ["GuidanceOutput", "GuidanceSettings", "HeadingGuidance", "HeadingSwitchGuidance", "LOSGuidance",
            "parse_waypoints", "make_guidance", "MODES"]
 
 MODES = ("heading", "heading_switch", "los")
+
+
+@dataclass(frozen=True)
+class GuidanceSettings:
+    """The guidance's settings, declared once with doc, unit and range (Guidance.fmu's parameters
+    are generated from these fields); each mode reads its own (:func:`make_guidance`)."""
+
+    mode: str = setting("heading", "guidance mode: 'heading' (constant psi_d), 'heading_switch' (eq. 39: psi_d1 "
+                        "for x <= x_switch, psi_d2 beyond) or 'los' (line of sight through 'waypoints')")
+    psi_d: float = setting(0.0, "mode 'heading': constant reference heading psi_d", "rad")
+    x_start: float = setting(0.0, "modes 'heading', 'heading_switch': x of the start of the reference line", "m")
+    y_start: float = setting(0.0, "modes 'heading', 'heading_switch': y of the start of the reference line", "m")
+    psi_d1: float = setting(0.0, "mode 'heading_switch' (eq. 39): reference heading for x <= x_switch", "rad")
+    psi_d2: float = setting(-math.pi / 2, "mode 'heading_switch' (eq. 39): reference heading for x > x_switch",
+                            "rad")
+    x_switch: float = setting(55.0, "mode 'heading_switch' (eq. 39): x at which the reference heading switches",
+                              "m")
+    lookahead: float = setting(10.0, "mode 'los': lookahead distance Delta, psi_ref = leg angle + "
+                               "atan2(-e, Delta)", "m")
+    acceptance_radius: float = setting(5.0, "mode 'los': switch to the next leg within this distance of the "
+                                       "leg's end waypoint (or when the along-track distance passes the leg's end)",
+                                       "m")
+    waypoints: str = setting("0,0; 0,-50; 40,0; 40,-50", "mode 'los': waypoints as 'x,y' pairs in m separated "
+                             "by ';', e.g. '0,0; 0,-50; 40,0' (at least two, consecutive points distinct)")
+
+    def __post_init__(self):
+        check_ranges(self)
+        if self.mode not in MODES:
+            raise ValueError(f"mode = {self.mode!r}; use one of {', '.join(repr(m) for m in MODES)}")
 
 
 @dataclass(frozen=True)

@@ -13,31 +13,18 @@ reading is already valid. The guidance has no dynamics, so h itself does not mat
 parameter (unknown mode, unreadable waypoints, ...) fails initialisation with a logged message
 naming it, and every later step is refused.
 """
-import math
 
 try:
     import numpy  # noqa: F401 - imported only to fail early with a clear message
 except ImportError as exc:  # named so the host's log says what to install
     raise ImportError("Guidance.fmu needs the Python package 'numpy' in the host's Python") from exc
 
+from dataclasses import fields
+
 from pythonfmu import DefaultExperiment
 
 from fmu_common.slave import SafeSlave
-from fmu_controller.guidance import MODES, make_guidance
-
-_PARAMS = (
-    ("psi_d", 0.0, "rad", "mode 'heading': constant reference heading psi_d"),
-    ("x_start", 0.0, "m", "modes 'heading', 'heading_switch': x of the start of the reference line"),
-    ("y_start", 0.0, "m", "modes 'heading', 'heading_switch': y of the start of the reference line"),
-    ("psi_d1", 0.0, "rad", "mode 'heading_switch' (eq. 39): reference heading for x <= x_switch"),
-    ("psi_d2", -math.pi / 2, "rad", "mode 'heading_switch' (eq. 39): reference heading for x > x_switch"),
-    ("x_switch", 55.0, "m", "mode 'heading_switch' (eq. 39): x at which the reference heading switches"),
-    ("lookahead", 10.0, "m", "mode 'los': lookahead distance Delta, psi_ref = leg angle + atan2(-e, Delta)"),
-    ("acceptance_radius", 5.0, "m",
-     "mode 'los': switch to the next leg within this distance of the leg's end waypoint "
-     "(or when the along-track distance passes the leg's end)"),
-)
-
+from fmu_controller.guidance import GuidanceSettings, make_guidance
 
 class Guidance(SafeSlave):
     author = "auv-ftmpc-fmu"
@@ -49,14 +36,7 @@ class Guidance(SafeSlave):
         self.declare("x", "input", 0.0, "north position of the vehicle", "m")
         self.declare("y", "input", 0.0, "east position of the vehicle", "m")
         self.declare("psi", "input", 0.0, "heading of the vehicle (not used by the present modes)", "rad")
-        self.declare("mode", "parameter", "heading",
-                     "guidance mode: 'heading' (constant psi_d), 'heading_switch' (eq. 39: psi_d1 for "
-                     "x <= x_switch, psi_d2 beyond) or 'los' (line of sight through 'waypoints')")
-        for name, value, unit, text in _PARAMS:
-            self.declare(name, "parameter", value, text, unit)
-        self.declare("waypoints", "parameter", "0,0; 0,-50; 40,0; 40,-50",
-                     "mode 'los': waypoints as 'x,y' pairs in m separated by ';', e.g. '0,0; 0,-50; 40,0' "
-                     "(at least two, consecutive points distinct)")
+        self.declare_settings(GuidanceSettings)
         self.declare("psi_ref", "output", 0.0, "reference heading, wrapped to [-pi, pi)", "rad")
         self.declare("x_ref", "output", 0.0, "x of the reference point (closest point of the reference path)", "m")
         self.declare("y_ref", "output", 0.0, "y of the reference point (closest point of the reference path)", "m")
@@ -65,10 +45,9 @@ class Guidance(SafeSlave):
         self._guidance = None
 
     def on_exit_initialization(self):
-        if self.mode not in MODES:
-            raise ValueError(f"mode = {self.mode!r}; use one of {', '.join(repr(m) for m in MODES)}")
-        self._guidance = make_guidance(self.mode, waypoints=self.waypoints,
-                                       **{name: float(getattr(self, name)) for name, *_ in _PARAMS})
+        settings = GuidanceSettings(**{f.name: getattr(self, f.name) for f in fields(GuidanceSettings)})
+        self._guidance = make_guidance(settings.mode, **{f.name: getattr(settings, f.name)
+                                                         for f in fields(GuidanceSettings) if f.name != "mode"})
         self._publish()
 
     def on_step(self, t, h):

@@ -113,7 +113,9 @@ def test_a_stop_time_past_the_scenario_file_end_is_refused(tmp_path):
 @pytest.mark.parametrize("fmu, classes", [("AUVPlant", ("fmu_plant.settings.PlantSettings",)),
                                           ("FTMPC", ("fmu_controller.settings.ControllerSettings",
                                                      "fmu_controller.settings.MPCSettings")),
-                                          ("BFTC", ("fmu_controller.settings.ControllerSettings",))])
+                                          ("BFTC", ("fmu_controller.settings.ControllerSettings",
+                                                    "fmu_controller.bftc.BFTCGains")),
+                                          ("Guidance", ("fmu_controller.guidance.GuidanceSettings",))])
 def test_fmu_parameters_are_generated_from_the_settings_fields(fmu, classes):
     """Every FMU setting field is a parameter with the field's unit, range and doc, so the master can
     refuse a value (horizon = 0, Tm = 225) from the model description before a run."""
@@ -131,7 +133,7 @@ def test_fmu_parameters_are_generated_from_the_settings_fields(fmu, classes):
     assert rows
     for row in rows:
         var = variables[row["name"]]
-        assert var.causality == "parameter" and var.description.startswith(row["doc"])
+        assert var.causality == "parameter" and row["doc"] in var.description
         assert (var.unit or None) == (row["unit"] if row["unit"] not in (None, "1") else var.unit or None)
         for bound in ("min", "max"):
             declared = getattr(var, bound)
