@@ -127,7 +127,8 @@ class ControllerSlave(SafeSlave):
         self._rudder_range = (params.delta_R_min - RUDDER_SENSOR_TOL, params.delta_R_max + RUDDER_SENSOR_TOL)
         detector = RudderStuckDetector(delta_min=params.delta_R_min, delta_max=params.delta_R_max,
                                        threshold=self.detect_threshold, persistence=int(self.detect_persistence))
-        self._supervisor = Supervisor(self.make_law(), self.fault_info, bool(self.fault_tolerant), detector)
+        self._supervisor = Supervisor(self.make_law(), self.fault_info, bool(self.fault_tolerant), detector,
+                                      model_uncertainty=float(self.detect_model_uncertainty))
         self.T3 = float(self.Tm)
 
     def on_step(self, t, h):

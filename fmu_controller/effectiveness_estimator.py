@@ -27,8 +27,16 @@ exceeds ``rudder_residual_tol`` (the rudder is not where it was told) are skippe
 rudder is known to be stuck (``rudder_known_stuck``), because until then the thrusters'
 commands react to an unexplained moment and the regression is correlated with it.
 
-Detection: thruster i is declared faulty when e_hat_i < ``threshold`` on ``persistence``
-consecutive samples in which it is excited; the flag latches. ``reported`` is e_hat quantised to
+Detection: thruster i is declared faulty when e_hat_i < ``threshold`` x (1 - ``model_uncertainty``)
+on ``persistence`` consecutive samples in which it is excited; the flag latches.
+
+Model uncertainty: what the regression measures is a thruster's force *relative to the prediction
+model*. With one actuator moving (the rudder stuck, T1 idle), a model whose damping is k times the
+plant's reads a healthy thruster as k effective: in quasi-steady yaw L2 e2 T2 = -N_r r, so a model
+with N_r' = k N_r infers e2' = k e2, and no residual of this kind can tell the two apart (only a
+second excited actuator could calibrate a common gain). ``model_uncertainty`` = the relative gain
+error the model may have: 0 for a model taken as exact, 0.3 for one known within 30 % (a healthy
+thruster then reads at least 0.7 and is not declared faulty below threshold 0.8 x 0.7 = 0.56). ``reported`` is e_hat quantised to
 ``report_resolution``, moved only when the estimate is 3/4 of a quantum away (so
 |reported - estimate| < 0.75 quantum), 1 until detection, so a controller builds one mode per
 fault, not one per sample.
@@ -63,7 +71,9 @@ class EffectivenessEstimatorSettings:
     excitation_std: float = 2.0
     """a thruster's command must vary with at least this standard deviation over the memory [N]"""
     threshold: float = 0.8
-    """e_hat_i below this is a fault"""
+    """e_hat_i below this (times 1 - model_uncertainty) is a fault"""
+    model_uncertainty: float = 0.0
+    """relative error of the prediction model's gains that the detector allows, in [0, 1) (module doc)"""
     persistence: int = 20
     """consecutive excited samples below the threshold before the fault is declared"""
     rudder_residual_tol: float = math.radians(0.25)
@@ -80,6 +90,8 @@ class EffectivenessEstimatorSettings:
             raise ValueError("need sample_time > 0, command_delay >= 1 and persistence >= 1")
         if not (0.0 < self.threshold < 1.0):
             raise ValueError(f"threshold must lie in (0, 1), got {self.threshold}")
+        if not (0.0 <= self.model_uncertainty < 1.0):
+            raise ValueError(f"model_uncertainty must lie in [0, 1), got {self.model_uncertainty}")
         if min(self.sigma) <= 0 or min(self.P0) <= 0 or self.excitation_std < 0 or self.report_resolution <= 0:
             raise ValueError("sigma, P0 and report_resolution must be > 0, excitation_std >= 0")
 
@@ -258,8 +270,9 @@ class EffectivenessEstimator:
     def _detect(self, t: float) -> None:
         s, theta = self.s, self.theta
         e = [min(1.0, max(0.0, 1.0 + float(theta[i]))) for i in range(2)]   # :attr:`estimate`, in scalars
+        threshold = s.threshold * (1.0 - s.model_uncertainty)
         for i in range(2):
-            if self.observable[i] and e[i] < s.threshold:
+            if self.observable[i] and e[i] < threshold:
                 self.below[i] += 1
             elif self.observable[i]:
                 self.below[i] = 0

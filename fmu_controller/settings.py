@@ -34,6 +34,10 @@ class ControllerSettings:
     detect_threshold: float = setting(math.radians(0.25), "rudder-angle residual threshold of the detector", "rad",
                                       1e-9, math.pi)
     detect_persistence: int = setting(3, "consecutive samples above threshold to declare a fault", min=1, max=100000)
+    detect_model_uncertainty: float = setting(
+        0.0, "thruster detector: relative error of the prediction model's gains it allows; a thrust loss is "
+        "declared below 0.8 x (1 - this) effectiveness (a model k times off reads a healthy thruster as k)",
+        "1", 0.0, 0.9)
     d_bar_X: float = setting(0.5, "disturbance bound |d_X| <= d_bar_X", "N", 0.0, 1e4)
     d_bar_Y: float = setting(0.3, "disturbance bound |d_Y| <= d_bar_Y", "N", 0.0, 1e4)
     d_bar_N: float = setting(0.5, "disturbance bound |d_N| <= d_bar_N", "N.m", 0.0, 1e4)

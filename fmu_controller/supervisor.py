@@ -36,6 +36,8 @@ class Supervisor:
     detector: RudderStuckDetector = field(default_factory=RudderStuckDetector)
     thrusters: EffectivenessEstimator | None = None
     """None: made at the first sample with T_m from the law's settings (``law.s.T_m``, else 0)"""
+    model_uncertainty: float = 0.0
+    """the thruster detector's allowance for the prediction model's gain error (``EffectivenessEstimatorSettings``)"""
     oracle_latched_alpha: float | None = None
     last_valid_rudder: float = 0.0
 
@@ -73,7 +75,8 @@ class Supervisor:
         T_m = float(T_m if T_m is not None else getattr(settings, "T_m", 0.0))
         delay = 2 if getattr(settings, "delay_compensation", True) else 1
         return EffectivenessEstimator(EffectivenessEstimatorSettings(
-            sample_time=float(getattr(settings, "sample_time", getattr(self.law, "T", 0.01))), command_delay=delay),
+            sample_time=float(getattr(settings, "sample_time", getattr(self.law, "T", 0.01))), command_delay=delay,
+            model_uncertainty=float(self.model_uncertainty)),
             getattr(self.law, "p", None) or TABLE1, T_m)
 
     @property

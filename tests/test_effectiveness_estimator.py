@@ -85,3 +85,35 @@ def test_bad_settings_are_refused():
         EffectivenessEstimatorSettings(forgetting=1.5)
     with pytest.raises(ValueError, match="threshold"):
         EffectivenessEstimatorSettings(threshold=1.0)
+
+
+@pytest.mark.parametrize("e2, detected", [(0.559, True), (0.561, False)])
+def test_a_model_known_within_30pct_moves_the_threshold_to_0p8_times_0p7(e2, detected):
+    """model_uncertainty = 0.3: a thrust loss is declared below 0.8 x (1 - 0.3) = 0.56, just below
+    is a fault, just above is not (the latch after ``persistence`` excited samples)."""
+    est = EffectivenessEstimator(EffectivenessEstimatorSettings(model_uncertainty=0.3))
+    est.observable[:] = True
+    est.theta[1] = e2 - 1.0
+    for k in range(est.s.persistence):
+        est._detect(0.01 * k)
+    assert bool(est.detected[1]) is detected
+
+
+@pytest.mark.parametrize("T2_effectiveness, detected", [(1.0, False), (0.5, True)], ids=["healthy-T2", "T2-half"])
+def test_a_model_0p7_off_reads_a_healthy_thruster_as_0p7_and_the_allowance_keeps_it_from_a_false_alarm(
+        T2_effectiveness, detected):
+    """With the prediction model's damping, added mass and rudder coefficients 0.7x the plant's, the
+    force residual measures T2 against a model that under-predicts its own damping: a healthy T2
+    reads about 0.7 (quasi-steady L2 e2 T2 = -N_r r with N_r 0.7x), indistinguishable from a lost
+    thrust while T2 is the only actuator moving. Allowing for the 30 % (model_uncertainty = 0.3)
+    removes the false alarm and still detects T2 at half effectiveness (read as about 0.35)."""
+    from tests.estimation_runs import scaled_params
+
+    df = case1_run(stuck=True, T2_effectiveness=T2_effectiveness, bias=BIAS, stop=8.0)
+    for uncertainty, alarm in ((0.0, True), (0.3, detected)):
+        est = EffectivenessEstimator(EffectivenessEstimatorSettings(model_uncertainty=uncertainty),
+                                     scaled_params(0.7), T_M)
+        for _ in replay(df, est):
+            pass
+        assert bool(est.detected[1]) is alarm, (uncertainty, est.estimate)
+        assert abs(est.estimate[1] - 0.7 * T2_effectiveness) <= 0.05

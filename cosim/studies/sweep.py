@@ -46,6 +46,8 @@ Axes (defaults from the base case where it has them):
     disturbance_estimation  true | false: the offset-free MPC (``MPCSettings.disturbance_estimation``)
                        for every FTMPC.fmu controller (ftmpc, mpc, mpc_all alike; BFTC has none);
                        default: the FMU's (false)
+    detect_model_uncertainty  the thruster detector's allowance for the model's gain error, in [0, 0.9]
+                       (``ControllerSettings.detect_model_uncertainty``), for every controller (default 0)
 
 Each run's fault is a :class:`cosim.config.fault.Fault` made from its axes (so a value the
 fault cannot take, such as an angle past the rudder's range, is refused when the spec is
@@ -109,13 +111,15 @@ CONTROLLERS = {
 FAULT_INFO = ("oracle", "detect")
 FAULT_COMPONENTS = ("rudder_stuck", "rudder_stuck_at_current", "T1_effectiveness", "T2_effectiveness")
 AXES = ("controller", "fault_info", "fault_type", "rudder_stuck_angle_deg", "fault_time", "effectiveness",
-        "disturbance_scale", "model_scale", "bias_N", "bias_Y", "disturbance_estimation")
+        "disturbance_scale", "model_scale", "bias_N", "bias_Y", "disturbance_estimation", "detect_model_uncertainty")
 _NUMERIC = ("rudder_stuck_angle_deg", "fault_time", "effectiveness", "disturbance_scale", "model_scale", "bias_N",
-            "bias_Y")
+            "bias_Y", "detect_model_uncertainty")
 _RANGES = {"rudder_stuck_angle_deg": (round(math.degrees(TABLE1.delta_R_min), 9), round(math.degrees(TABLE1.delta_R_max), 9)),
            "fault_time": (0.0, math.inf), "effectiveness": (0.0, 1.0), "disturbance_scale": (0.0, math.inf),
-           "model_scale": (0.1, 10.0), "bias_N": (-100.0, 100.0), "bias_Y": (-100.0, 100.0)}
-_NEW_AXES = {"model_scale": 1.0, "bias_N": 0.0, "bias_Y": 0.0, "disturbance_estimation": None}
+           "model_scale": (0.1, 10.0), "bias_N": (-100.0, 100.0), "bias_Y": (-100.0, 100.0),
+           "detect_model_uncertainty": (0.0, 0.9)}
+_NEW_AXES = {"model_scale": 1.0, "bias_N": 0.0, "bias_Y": 0.0, "disturbance_estimation": None,
+             "detect_model_uncertainty": 0.0}
 """Axes added with issue 12 and their neutral values: a run at the neutral value leaves the axis out of its
 parameters, so the keys (and stored results) of the specs written before stay what they were."""
 MODEL_SCALED = ("X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "X_uu", "Y_vv", "N_rr", "Y_uud", "N_uud")
@@ -435,6 +439,9 @@ def make_case(case: Case, run: Mapping[str, Any]) -> Case:
     if estimation is not None and controllers[name].fmu == "FTMPC":
         controllers[name] = replace(controllers[name], parameters={**controllers[name].parameters,
                                                                    "disturbance_estimation": bool(estimation)})
+    if run.get("detect_model_uncertainty"):
+        controllers[name] = replace(controllers[name], parameters={
+            **controllers[name].parameters, "detect_model_uncertainty": float(run["detect_model_uncertainty"])})
     return replace(case, fmus=fmus, scenario=scenario, fault=fault, stop_time=float(run["stop_time"]),
                    coupling=run["coupling"], controllers=controllers)
 
