@@ -84,6 +84,17 @@ def fault_time(case) -> Optional[float]:
     return None if not times else apply_step(min(times), case.step) * case.step
 
 
+def _time_until_inside(t, outside, t_f: float) -> Optional[float]:
+    """Time from ``t_f`` until the signal is inside its band for good: 0 if it never leaves it, None
+    if it is outside at the end. ``t``: the samples' times; ``outside``: where it is outside the band."""
+    idx = np.flatnonzero(outside)
+    if idx.size == 0:
+        return 0.0
+    if idx[-1] == outside.size - 1:
+        return None
+    return _f(t[idx[-1] + 1] - t_f)
+
+
 def _f(x) -> Optional[float]:
     return None if x is None or not np.isfinite(x) else float(x)
 
@@ -104,13 +115,7 @@ def controller_metrics(df, fault_t: Optional[float]) -> dict[str, Any]:
         i = int(np.argmax(ea))
         m["max_abs_heading_error_after_fault_deg"] = _f(ea[i])
         m["max_abs_heading_error_time_s"] = _f(t[after][i])
-        outside = np.flatnonzero(ea > SETTLE_BAND_DEG)
-        if outside.size == 0:
-            m["heading_settling_time_after_fault_s"] = 0.0
-        elif outside[-1] == ea.size - 1:
-            m["heading_settling_time_after_fault_s"] = None
-        else:
-            m["heading_settling_time_after_fault_s"] = _f(t[after][outside[-1] + 1] - t_f)
+        m["heading_settling_time_after_fault_s"] = _time_until_inside(t[after], ea > SETTLE_BAND_DEG, t_f)
         m["final_heading_error_deg"] = _f(e[-1])
 
     if has("guidance.position_error"):
@@ -201,13 +206,7 @@ def fault_effect(df, twin, fault_t: Optional[float]) -> dict[str, Optional[float
         d = np.degrees(ssa(df["plant.psi"].to_numpy(float) - twin["plant.psi"].to_numpy(float)))
         da = np.abs(d[after])
         out["max_heading_deviation_deg"] = _f(np.max(da))
-        outside = np.flatnonzero(~(da < RECOVERY_BAND_DEG))
-        if outside.size == 0:
-            out["recovery_time_s"] = 0.0
-        elif outside[-1] == da.size - 1:
-            out["recovery_time_s"] = None
-        else:
-            out["recovery_time_s"] = _f(t[after][outside[-1] + 1] - t_f)
+        out["recovery_time_s"] = _time_until_inside(t[after], ~(da < RECOVERY_BAND_DEG), t_f)
         tail = t >= t[-1] - STEADY_WINDOW_S - 1e-9
         out["steady_offset_deg"] = _f(np.mean(d[tail]))
     if all(c in frame.columns for c in ("plant.x", "plant.y") for frame in (df, twin)):
