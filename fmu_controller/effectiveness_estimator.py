@@ -122,7 +122,6 @@ class EffectivenessEstimator:
         self.reported = np.ones(2)
         self.observable = np.zeros(2, dtype=bool)
         self.nu_prev: np.ndarray | None = None
-        self._mask = np.ones(4)
         self._step = self._make_step()
         self._step.args[3][:] = 1.0        # the mask: b_Y, b_N always active
         self._cap_all = float(np.max(settings.P0))
@@ -210,7 +209,11 @@ class EffectivenessEstimator:
 
     def _make_step(self):
         """(nu_prev, nu, Theta, a, theta, P) -> (theta+, P+ on the active block, [Gershgorin bound, min active
-        diagonal]): ``_rls`` on the scaled sway/yaw residual rows, written once in CasADi."""
+        diagonal]): one RLS step with forgetting on the active parameters (frozen: unexcited thrusters) of
+        the scaled sway/yaw residual rows, written once in CasADi. Masked rather than indexed: the frozen
+        parameters' regressor columns are zeroed and their covariance rows and columns left out of the
+        update, which is the update of the active block alone; the covariance is capped at P0's largest
+        eigenvalue by the caller (no wind-up)."""
         import casadi as ca
         from fmu_controller.lateral import BufferedFunction
         nu0, nu1, Th, a, th = (ca.SX.sym(n, 3 if n.startswith("nu") else 4) for n in ("nu0", "nu1", "Th", "a", "th"))
@@ -235,37 +238,6 @@ class EffectivenessEstimator:
         dmin = ca.mmin(ca.diag(Pn) + (1 - a) * 1e30)
         fn = ca.Function("eff_rls", [nu0, nu1, Th, a, th, P], [th_new, ca.densify(Pn), ca.vertcat(gersh, dmin)])
         return BufferedFunction(fn)
-
-    def _rls(self, Phi: np.ndarray, y: np.ndarray) -> None:
-        """One RLS step with forgetting on the active parameters (frozen: unexcited thrusters).
-
-        Masked rather than indexed (this runs every sample): the frozen parameters' regressor
-        columns are zeroed and their covariance rows and columns left out of the update, which is
-        the update of the active block alone. The covariance is capped at P0's largest eigenvalue
-        (no wind-up); the eigen-decomposition runs only when Gershgorin's bound says the cap may bind.
-        """
-        a = self._mask
-        a[0], a[1] = self.observable
-        y = y - Phi @ ((1.0 - a) * self.theta)
-        Ph = Phi * a
-        aa = np.outer(a, a)
-        Pa = self.P * aa
-        PPh = Pa @ Ph.T                                          # (4, 2)
-        S = Ph @ PPh
-        S[0, 0] += self.s.forgetting
-        S[1, 1] += self.s.forgetting
-        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
-        Sinv = np.array([[S[1, 1], -S[0, 1]], [-S[1, 0], S[0, 0]]]) / det
-        K = PPh @ Sinv                                           # (4, 2), zero rows for frozen parameters
-        self.theta += K @ (y - Ph @ self.theta)
-        Pa = (Pa - K @ PPh.T) / self.s.forgetting
-        Pa = 0.5 * (Pa + Pa.T)
-        cap = self._cap_all if a[0] and a[1] else np.diag(self.P_max)[a > 0].max()
-        if np.abs(Pa).sum(axis=1).max() > cap or np.diag(Pa)[a > 0].min() < 1e-12:
-            w, V = np.linalg.eigh(Pa[np.ix_(a > 0, a > 0)])
-            act = np.flatnonzero(a)
-            Pa[np.ix_(act, act)] = (V * np.clip(w, 1e-12, cap)) @ V.T
-        self.P = np.where(aa > 0, Pa, self.P)
 
     def _detect(self, t: float) -> None:
         s, theta = self.s, self.theta
