@@ -79,7 +79,7 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
         if target is not None:
             target._log(env, instance_name, status, category, message)
         else:
-            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+            label = _status(status)
             name = instance_name.decode("utf-8", "replace") if instance_name else "?"
             text = message.decode("utf-8", "replace") if message else ""
             print(f"[{label}] [{name}] {text}", file=sys.stderr)
@@ -143,7 +143,7 @@ class FmuInstance:
     # ------------------------------------------------------------------ logging
     def _log(self, component, instance_name, status, category, message):
         msg = LogMessage(instance_name.decode("utf-8", "replace") if instance_name else self.name,
-                         _STATUS[status] if 0 <= status < len(_STATUS) else str(status),
+                         _status(status),
                          category.decode("utf-8", "replace") if category else "",
                          message.decode("utf-8", "replace") if message else "")
         self.messages.append(msg)
