@@ -60,7 +60,6 @@ except ImportError:  # pragma: no cover - FMUs can be run without pythonfmu inst
     pass
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
-_API_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
 _CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
 
 
@@ -236,7 +235,7 @@ class FmuInstance:
                     continue
                 status = fn(component, vr, n, buf)
                 if status > 1:
-                    raise FmuError(f"{self.name}: fmi2Get{_API_TYPE[kind]} failed (status {_status(status)})"
+                    raise FmuError(f"{self.name}: fmi2Get{kind} failed (status {_status(status)})"
                                    f"{self._recent_errors()}")
                 if kind == "Boolean":
                     for i, slot in enumerate(slots):
@@ -265,7 +264,7 @@ class FmuInstance:
                     buf[i] = values[slot]
                 status = fn(component, vr, n, buf)
                 if status > 1:
-                    raise FmuError(f"{self.name}: fmi2Set{_API_TYPE[kind]} failed (status {_status(status)})"
+                    raise FmuError(f"{self.name}: fmi2Set{kind} failed (status {_status(status)})"
                                    f"{self._recent_errors()}")
 
         return write
@@ -285,7 +284,7 @@ class FmuInstance:
             if kind == "String":
                 calls.append((kind, None, refs, 0, None, slots))
             else:
-                calls.append((kind, self.slave._functions[f"fmi2{direction}{_API_TYPE[kind]}"],
+                calls.append((kind, self.slave._functions[f"fmi2{direction}{kind}"],
                               (fmi2ValueReference * len(refs))(*refs), len(refs), (_CTYPE[kind] * len(refs))(), slots))
         return calls
 
