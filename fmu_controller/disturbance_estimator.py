@@ -42,7 +42,7 @@ from scipy.optimize import least_squares
 
 from auv_model import model
 from auv_model.parameters import AUVParameters, TABLE1
-from fmu_controller.force_residual import CommandHistory, ForceResidual
+from fmu_controller.force_residual import ResidualEstimator
 from fmu_controller.signals import FaultInfo
 
 __all__ = ["DisturbanceEstimatorSettings", "DisturbanceEstimator", "SteadyStateTarget", "steady_state_target",
@@ -107,7 +107,7 @@ def believed_applied(Theta_cmd, delta_R_meas: float, fault: FaultInfo = FaultInf
     return Theta
 
 
-class DisturbanceEstimator:
+class DisturbanceEstimator(ResidualEstimator):
     """Observer of the persistent disturbance d_hat, shape (3,) [N, N, N m], and its error bound.
 
     Per sample, in this order::
@@ -119,13 +119,10 @@ class DisturbanceEstimator:
 
     def __init__(self, settings: DisturbanceEstimatorSettings = DisturbanceEstimatorSettings(),
                  params: AUVParameters = TABLE1, T_m: float = 0.0):
-        self.s, self.p = settings, params
-        self.residual = ForceResidual(params, settings.sample_time, settings.rk4_substeps)
-        self.commands = CommandHistory(settings.command_delay, (0.0, 0.0, T_m, 0.0))
+        super().__init__(settings, params, T_m)
         self.d_hat = np.zeros(3)
         self.d_inst = np.zeros(3)
         self.error_bound = np.array(settings.d_persistent_bar, dtype=float)
-        self.nu_prev: np.ndarray | None = None
         self.samples = 0
         self._lo, self._hi = np.array(params.Theta_min, dtype=float), np.array(params.Theta_max, dtype=float)
         self._clip, self._beta = np.asarray(settings.d_inst_clip, dtype=float), settings.beta
@@ -160,10 +157,6 @@ class DisturbanceEstimator:
             self.samples += 1
         self.nu_prev = nu
         return self.d_hat.copy()
-
-    def published(self, Theta_cmd) -> None:
-        """Record the command [T1, T2, T3, delta_R_cmd] the controller has just published, shape (4,)."""
-        self.commands.published(Theta_cmd)
 
     def reset(self, d_hat=None) -> None:
         """Restart the error bound at ``d_persistent_bar`` (e.g. when what is known of the actuators

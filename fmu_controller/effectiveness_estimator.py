@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from auv_model.parameters import AUVParameters, TABLE1
-from fmu_controller.force_residual import CommandHistory, ForceResidual
+from fmu_controller.force_residual import ResidualEstimator
 
 __all__ = ["EffectivenessEstimatorSettings", "EffectivenessEstimator"]
 
@@ -96,7 +96,7 @@ class EffectivenessEstimatorSettings:
             raise ValueError("sigma, P0 and report_resolution must be > 0, excitation_std >= 0")
 
 
-class EffectivenessEstimator:
+class EffectivenessEstimator(ResidualEstimator):
     """RLS estimate of [e1, e2] with excitation check and latched detection.
 
     Per sample, in this order::
@@ -108,9 +108,7 @@ class EffectivenessEstimator:
 
     def __init__(self, settings: EffectivenessEstimatorSettings = EffectivenessEstimatorSettings(),
                  params: AUVParameters = TABLE1, T_m: float = 0.0):
-        self.s, self.p = settings, params
-        self.residual = ForceResidual(params, settings.sample_time, settings.rk4_substeps)
-        self.commands = CommandHistory(settings.command_delay, (0.0, 0.0, T_m, 0.0))
+        super().__init__(settings, params, T_m)
         self.P_max = np.diag(np.asarray(settings.P0, dtype=float))
         self.theta = np.zeros(4)
         self.P = self.P_max.copy()
@@ -121,7 +119,6 @@ class EffectivenessEstimator:
         self.detection_time = np.full(2, math.nan)
         self.reported = np.ones(2)
         self.observable = np.zeros(2, dtype=bool)
-        self.nu_prev: np.ndarray | None = None
         self._step = self._make_step()
         self._step.args[3][:] = 1.0        # the mask: b_Y, b_N always active
         self._cap_all = float(np.max(settings.P0))
@@ -255,10 +252,6 @@ class EffectivenessEstimator:
                 q = s.report_resolution
                 if abs(e[i] - self.reported[i]) >= 0.75 * q or self.reported[i] == 1.0:
                     self.reported[i] = min(1.0, max(0.0, round(e[i] / q) * q))
-
-    def published(self, Theta_cmd) -> None:
-        """Record the command [T1, T2, T3, delta_R_cmd] the controller has just published, shape (4,)."""
-        self.commands.published(Theta_cmd)
 
     def to_dict(self) -> dict:
         return {"theta": self.theta.tolist(), "P": self.P.tolist(), "mean": self.mean.tolist(),

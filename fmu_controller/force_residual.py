@@ -126,3 +126,20 @@ class CommandHistory:
 
     def load(self, d: dict) -> None:
         self._queue = deque(d["queue"], maxlen=self.delay)
+
+
+class ResidualEstimator:
+    """What both residual-based estimators share (``disturbance_estimator``, ``effectiveness_estimator``):
+    settings ``s`` (with ``sample_time``, ``rk4_substeps``, ``command_delay``), the prediction model's
+    parameters ``p``, the one-step :class:`ForceResidual`, the :class:`CommandHistory` of the published
+    commands and the previous measurement ``nu_prev``."""
+
+    def __init__(self, settings, params: AUVParameters, T_m: float):
+        self.s, self.p = settings, params
+        self.residual = ForceResidual(params, settings.sample_time, settings.rk4_substeps)
+        self.commands = CommandHistory(settings.command_delay, (0.0, 0.0, T_m, 0.0))
+        self.nu_prev: np.ndarray | None = None
+
+    def published(self, Theta_cmd) -> None:
+        """Record the command [T1, T2, T3, delta_R_cmd] the controller has just published, shape (4,)."""
+        self.commands.published(Theta_cmd)
