@@ -112,6 +112,8 @@ static const char *start_python(void)
         PyConfig config;
         PyConfig_InitPythonConfig(&config);
         config.install_signal_handlers = 0;   /* the host's signals stay the host's */
+        config.configure_c_stdio = 0;         /* and its C stdio: with PYTHONUNBUFFERED set, Python's setvbuf
+                                                 would drop what the host's stdin had buffered from a pipe */
         PyStatus status = Py_InitializeFromConfig(&config);
         PyConfig_Clear(&config);
         if (PyStatus_Exception(status))
