@@ -24,6 +24,7 @@ from cosim.config.case import load_case
 from cosim.engine.loop import run_system
 from cosim.engine.system import build_system
 from cosim.fmus import native
+from cosim.fmus.binary import fmi_headers
 from cosim.fmus.builder import ensure_built
 from cosim.hosting.instance import FmuError, FmuInstance
 
@@ -374,6 +375,27 @@ def test_a_c_host_with_no_python_in_the_process_runs_it_like_fmpy(native_fmu, pl
     assert python == "libpython mapped: no"
     assert np.array_equal(values, run_open_loop(native_fmu, rows))          # the same binary: bit for bit
     assert np.max(np.abs(values - run_open_loop(plant_fmu, rows))) <= 1e-9
+
+
+def test_the_c_host_runs_auvplant_from_a_piped_schedule_with_pythonunbuffered_set(plant_fmu, tmp_path):
+    """The Python plant in the same C host: its interpreter must leave the host's C stdio alone (with
+    PYTHONUNBUFFERED=1 Python's own setvbuf(stdin) would drop what the host had buffered from the pipe)."""
+    import site
+    cc = native.c_compiler()
+    folder = _unzipped(plant_fmu, tmp_path)
+    host = tmp_path / "host"
+    subprocess.run([cc, str(HOST_C), "-I", str(fmi_headers()), "-o", str(host), "-ldl"], check=True)
+    md = read_model_description(str(plant_fmu))
+    rows = schedule()[:300]
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "LD_LIBRARY_PATH", "PYTHONHOME")}
+    env.update(PYTHONUNBUFFERED="1", PYTHONPATH=os.pathsep.join(site.getsitepackages()))
+    result = subprocess.run([str(host), str(folder / "binaries" / "linux64" / "AUVPlant.so"), md.guid,
+                             "--resources", (folder / "resources").as_uri()],
+                            input=_host_input(rows, md), capture_output=True, text=True, timeout=120, env=env)
+    assert result.returncode == 0, result.stderr[-2000:]
+    values, python = _host_output(result.stdout)
+    assert python == "libpython mapped: yes" and values.shape == (len(rows) + 1, len(OUTPUTS))
+    assert np.array_equal(values, run_open_loop(plant_fmu, rows))
 
 
 def test_the_sources_in_the_fmu_build_a_binary_that_gives_the_same_numbers(native_fmu, tmp_path):

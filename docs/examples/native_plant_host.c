@@ -2,7 +2,11 @@
  * ports): no Python anywhere in the process. Linux (dlopen) and Windows (LoadLibrary) alike.
  *
  *   cc docs/examples/native_plant_host.c -o native_plant_host -ldl
- *   ./native_plant_host <unzipped>/binaries/linux64/AUVPlantNative.so '<guid>' < schedule.txt
+ *   ./native_plant_host <unzipped>/binaries/linux64/AUVPlantNative.so '<guid>' [options] < schedule.txt
+ *
+ * options: --resources URI   fmuResourceLocation for fmi2Instantiate (a Python FMU needs its resources/)
+ *          --time            print, instead of the outputs, each step's wall time: "t cycle doStep" [s],
+ *                            the cycle being set inputs, doStep, get outputs (CLOCK_MONOTONIC)
  *
  * stdin: a header, then one row per communication point (whitespace-separated):
  *   R n vr_1 .. vr_n         Real inputs, set before every step
@@ -17,6 +21,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #ifdef _WIN32
 #include <windows.h>
@@ -54,6 +59,19 @@ static int read_list(const char *tag, int *n, unsigned *vr, double *value) {
     return 1;
 }
 
+static double now(void) {
+#ifdef _WIN32
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+#else
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+#endif
+}
+
 #define CHECK(call) do { fmi2Status s_ = (call); if (s_ != fmi2OK) { \
     fprintf(stderr, "%s returned status %d\n", #call, (int)s_); return 1; } } while (0)
 
@@ -72,12 +90,18 @@ int main(int argc, char **argv) {
     fmi2FreeInstanceTYPE *free_instance;
     fmi2Component c;
     unsigned rvr[MAXV], bvr[MAXV], ovr[MAXV], pvr[MAXV];
-    double pval[MAXV], r[MAXV], y[MAXV], t, h;
+    double pval[MAXV], r[MAXV], y[MAXV], t, h, t0, t1, t2, t3;
     fmi2Boolean b[MAXV];
-    int nr, nb, no, np, i, first = 1, python = 0;
+    int nr, nb, no, np, i, first = 1, python = 0, timing = 0;
+    const char *resources = "";
 
-    if (argc != 3) {
-        fprintf(stderr, "usage: %s <FMU shared library> <GUID> < schedule\n", argv[0]);
+    for (i = 3; i < argc; i++) {
+        if (strcmp(argv[i], "--time") == 0) timing = 1;
+        else if (strcmp(argv[i], "--resources") == 0 && i + 1 < argc) resources = argv[++i];
+        else argc = 0;
+    }
+    if (argc < 3) {
+        fprintf(stderr, "usage: %s <FMU shared library> <GUID> [--resources URI] [--time] < schedule\n", argv[0]);
         return 2;
     }
     lib = LOAD(argv[1]);
@@ -102,7 +126,7 @@ int main(int argc, char **argv) {
         fprintf(stderr, "bad schedule header\n");
         return 2;
     }
-    c = instantiate("plant", fmi2CoSimulation, argv[2], "", &callbacks, fmi2False, fmi2True);
+    c = instantiate("plant", fmi2CoSimulation, argv[2], resources, &callbacks, fmi2False, fmi2True);
     if (c == NULL) { fprintf(stderr, "fmi2Instantiate failed\n"); return 1; }
     CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
     CHECK(set_real(c, pvr, (size_t)np, pval));
@@ -110,18 +134,30 @@ int main(int argc, char **argv) {
     while (scanf("%lf %lf", &t, &h) == 2) {
         for (i = 0; i < nr; i++) if (scanf("%lf", &r[i]) != 1) return 2;
         for (i = 0; i < nb; i++) { int v; if (scanf("%d", &v) != 1) return 2; b[i] = v ? fmi2True : fmi2False; }
-        CHECK(set_real(c, rvr, (size_t)nr, r));
-        CHECK(set_boolean(c, bvr, (size_t)nb, b));
         if (first) {
+            CHECK(set_real(c, rvr, (size_t)nr, r));
+            CHECK(set_boolean(c, bvr, (size_t)nb, b));
             CHECK(exit_init(c));
             CHECK(get_real(c, ovr, (size_t)no, y));
-            printf("%.17g", t);
-            for (i = 0; i < no; i++) printf(" %.17g", y[i]);
-            printf("\n");
+            if (!timing) {
+                printf("%.17g", t);
+                for (i = 0; i < no; i++) printf(" %.17g", y[i]);
+                printf("\n");
+            }
             first = 0;
         }
+        t0 = now();
+        CHECK(set_real(c, rvr, (size_t)nr, r));
+        CHECK(set_boolean(c, bvr, (size_t)nb, b));
+        t1 = now();
         CHECK(do_step(c, t, h, fmi2True));
+        t2 = now();
         CHECK(get_real(c, ovr, (size_t)no, y));
+        t3 = now();
+        if (timing) {
+            printf("%.17g %.9e %.9e\n", t + h, t3 - t0, t2 - t1);
+            continue;
+        }
         printf("%.17g", t + h);
         for (i = 0; i < no; i++) printf(" %.17g", y[i]);
         printf("\n");
