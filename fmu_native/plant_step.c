@@ -84,9 +84,9 @@ fmi2Status plant_initialise(Instance *in) {
  * checked the state the instance is in. */
 fmi2Status plant_step(Instance *in, double t, double h) {
     char reason[512], rt[40], rh[40];
-    double P[N_P], Theta[4], tau_end[3], x[6], xn[6], s[3], nd, dt, angle = 0.0;
-    const double *arg[5];
-    double *res[1];
+    double P[N_P], Theta[4], tau_end[3], x[6], xn[6], ph[12], phn[12], nd, dt, angle = 0.0;
+    const double *arg[6];
+    double *res[2];
     long long i, n;
     int hold = 0, k, vr;
 #define T_TEXT (py_repr(t, rt, sizeof rt), rt)   /* formatted only where a message is logged: it costs a step */
@@ -134,13 +134,15 @@ fmi2Status plant_step(Instance *in, double t, double h) {
     n = nd < 1.0 ? 1 : (long long)nd;
     dt = h / (double)n;
     memcpy(x, in->c.x, sizeof x);
-    arg[0] = x; arg[1] = Theta; arg[2] = in->c.v + VR_d_X; arg[3] = P; arg[4] = s;
-    res[0] = xn;
-    s[0] = t; s[1] = dt;
+    arg[0] = &t; arg[1] = &dt; arg[2] = P;
+    res[0] = ph;
+    plant_phasor(arg, res, NULL, NULL, 0);   /* the sinusoidal disturbance's phase at t, exactly */
+    arg[0] = x; arg[1] = Theta; arg[2] = in->c.v + VR_d_X; arg[3] = P; arg[4] = ph; arg[5] = &dt;
+    res[0] = xn; res[1] = phn;
     for (i = 0; i < n; i++) {
-        s[2] = (double)i;
         plant_substep(arg, res, NULL, NULL, 0);
         memcpy(x, xn, sizeof x);
+        memcpy(ph, phn, sizeof ph);
     }
     for (k = 0; k < 6; k++) {
         if (!isfinite(x[k])) {

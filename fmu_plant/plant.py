@@ -53,11 +53,21 @@ def actuator_chain(params: AUVParameters, Theta_cmd, e1, e2, hold, angle):
         model.apply_thruster_effectiveness(model.saturate(Theta_cmd, params), e1, e2), hold, angle)
 
 
+def actuated_rhs(x, Theta, d, params: AUVParameters):
+    """eq. (4) with tau = B_tau(u) Theta (eq. 5) and the disturbance d."""
+    return model.state_derivative(x, model.tau_from_Theta(x[3], Theta, params), d, params)
+
+
 def plant_rhs(params: AUVParameters, disturbance: "SinusoidalDisturbance"):
     """``rhs(t, x, Theta, d_held)``: eq. (4) with tau = B_tau(u) Theta (eq. 5) and d = d_held + d_sin(t)."""
     def rhs(t, x, Theta, d_held):
-        return model.state_derivative(x, model.tau_from_Theta(x[3], Theta, params), d_held + disturbance(t), params)
+        return actuated_rhs(x, Theta, d_held + disturbance(t), params)
     return rhs
+
+
+def _rotated(S, C, s, c):
+    """(sin, cos) of an angle a + b from (sin a, cos a) = (S, C) and (sin b, cos b) = (s, c)."""
+    return S * c + C * s, C * c - S * s
 
 
 PARAMETRIC_DISTURBANCE = tuple(f"dist_{c}_{q}" for c in "XYN" for q in ("amp", "omega", "phase"))
@@ -67,40 +77,54 @@ PARAMETRIC_DISTURBANCE = tuple(f"dist_{c}_{q}" for c in "XYN" for q in ("amp", "
 def parametric_step():
     """The plant's step as CasADi SX functions whose parameters are an input: for generated code.
 
-    The same three pieces the compiled steps of :class:`AUVPlantModel` are made of
-    (:func:`actuator_chain`, :func:`plant_rhs` and one RK4 sub-step of
-    :func:`auv_model.compiled.rk4_substeps`), but with ``P`` = [every ``AUVParameters`` field in
+    The same pieces the compiled steps of :class:`AUVPlantModel` are made of
+    (:func:`actuator_chain`, eqs. (4)-(5) of :func:`actuated_rhs` and one RK4 sub-step of
+    :func:`auv_model.integrate.rk4_step`), but with ``P`` = [every ``AUVParameters`` field in
     field order, then :data:`PARAMETRIC_DISTURBANCE`] as an input instead of folded-in constants:
 
     * ``plant_chain(Theta_cmd[4], fault[4] = [e1, e2, hold, angle], P) -> Theta_applied[4]``;
-    * ``plant_substep(x[6], Theta[4], d_held[3], P, s[3] = [t0, dt, i]) -> x`` at t0 + (i + 1) dt;
+    * ``plant_phasor(t0, dt, P) -> ph[12]``: per channel of d_sin (eq. 38) sin and cos of its phase
+      omega t0 + phase, then sin and cos of omega dt / 2;
+    * ``plant_substep(x[6], Theta[4], d_held[3], P, ph[12]) -> (x_next, ph_next)``: one RK4 sub-step of
+      dt from the time of ``ph``; ``ph_next`` is ``ph`` at the sub-step's end;
     * ``plant_tau(u, Theta[4], P) -> tau[3]`` (eq. 5).
 
+    The sub-step gets d_sin at its stages (t, t + dt/2, t + dt) by angle addition from ``ph`` instead
+    of three sines per channel and stage time: the same values to a few ulp (the phasor is set
+    exactly at the start of every communication step), a third of the math-library calls of the step.
     Returns ``(functions, parameter_names)``. A step of h takes the sub-steps of
     :func:`auv_model.compiled.substeps`; the caller loops over them.
     """
     import casadi as ca
     from dataclasses import fields as dc_fields
 
-    from auv_model.compiled import rk4_substeps
+    from auv_model.integrate import rk4_step
 
     names = [f.name for f in dc_fields(AUVParameters)] + list(PARAMETRIC_DISTURBANCE)
     P = ca.SX.sym("P", len(names))
     k = len(names) - len(PARAMETRIC_DISTURBANCE)
     params = AUVParameters.symbolic([P[i] for i in range(k)])
-    disturbance = SinusoidalDisturbance(*(tuple(P[k + 3 * c + q] for c in range(3)) for q in range(3)))
-    rhs = plant_rhs(params, disturbance)
+    amp, omega, phase = (ca.vertcat(*(P[k + 3 * c + q] for c in range(3))) for q in range(3))
     Theta_cmd, fault, Theta = ca.SX.sym("Theta_cmd", 4), ca.SX.sym("fault", 4), ca.SX.sym("Theta", 4)
-    x, d, s, u = ca.SX.sym("x", 6), ca.SX.sym("d_held", 3), ca.SX.sym("s", 3), ca.SX.sym("u")
+    x, d, u, ph = ca.SX.sym("x", 6), ca.SX.sym("d_held", 3), ca.SX.sym("u"), ca.SX.sym("ph", 12)
+    t0, dt = ca.SX.sym("t0"), ca.SX.sym("dt")
     chain = ca.Function("plant_chain", [Theta_cmd, fault, P], [ca.densify(
         actuator_chain(params, Theta_cmd, fault[0], fault[1], fault[2], fault[3]))],
         ["Theta_cmd", "fault", "P"], ["Theta"])
-    substep = ca.Function("plant_substep", [x, Theta, d, P, s], [ca.densify(
-        rk4_substeps(lambda t, xx: rhs(t, xx, Theta, d), s[0], x, s[1], 1, s[2]))],
-        ["x", "Theta", "d_held", "P", "s"], ["x_next"], {"cse": True})
+    phasor = ca.Function("plant_phasor", [t0, dt, P], [ca.vertcat(
+        ca.sin(omega * t0 + phase), ca.cos(omega * t0 + phase), ca.sin(0.5 * omega * dt), ca.cos(0.5 * omega * dt))],
+        ["t0", "dt", "P"], ["ph"])
+    S0, C0, s_half, c_half = ph[0:3], ph[3:6], ph[6:9], ph[9:12]
+    S_mid, C_mid = _rotated(S0, C0, s_half, c_half)
+    S_end, C_end = _rotated(S_mid, C_mid, s_half, c_half)
+    stage_d = iter((S0, S_mid, S_mid, S_end))    # rk4_step evaluates f at t, t + dt/2, t + dt/2, t + dt, in this order
+    x_next = rk4_step(lambda _t, xx: actuated_rhs(xx, Theta, d + amp * next(stage_d), params), 0.0, x, dt)
+    substep = ca.Function("plant_substep", [x, Theta, d, P, ph, dt],
+                          [ca.densify(x_next), ca.vertcat(S_end, C_end, s_half, c_half)],
+                          ["x", "Theta", "d_held", "P", "ph", "dt"], ["x_next", "ph_next"], {"cse": True})
     tau = ca.Function("plant_tau", [u, Theta, P], [ca.densify(model.tau_from_Theta(u, Theta, params))],
                       ["u", "Theta", "P"], ["tau"])
-    return (chain, substep, tau), names
+    return (chain, phasor, substep, tau), names
 
 
 @dataclass
