@@ -78,9 +78,10 @@ def build_one(spec: FmuSpec) -> Optional[Path]:
                         canHandleVariableCommunicationStepSize=True)
 
 
-def build_script(script: Path, dest: Path, project_files=(), **options) -> Path:
+def build_script(script: Path, dest: Path, project_files=(), own_binary: bool = True, **options) -> Path:
     """Build the FMU of a pythonfmu slave script (any ``Fmi2Slave``) at ``dest``, atomically, with
-    pythonfmu's builder and the project's linux64 binary; ``options`` go to ``FmuBuilder.build_FMU``."""
+    pythonfmu's builder and the project's linux64 binary (pythonfmu's own with ``own_binary=False``, and
+    then without the binary's Python half); ``options`` go to ``FmuBuilder.build_FMU``."""
     import pythonfmu.builder
     from pythonfmu import FmuBuilder
 
@@ -90,9 +91,9 @@ def build_script(script: Path, dest: Path, project_files=(), **options) -> Path:
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
     project_files = list(project_files)
-    if ROOT / "fmu_common" not in project_files:       # the binary's Python half, fmu_common.fmi2
+    if own_binary and ROOT / "fmu_common" not in project_files:   # the binary's Python half, fmu_common.fmi2
         project_files.append(ROOT / "fmu_common")
-    so = binary.linux_binary(BUILD_DIR / ".binary")
+    so = binary.linux_binary(BUILD_DIR / ".binary") if own_binary else None
     saved_path = list(sys.path)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
@@ -100,7 +101,8 @@ def build_script(script: Path, dest: Path, project_files=(), **options) -> Path:
         with tempfile.TemporaryDirectory(dir=dest.parent, prefix=".building-") as tmp:
             out = Path(tmp) / dest.name
             FmuBuilder.build_FMU(script, dest=out, project_files=project_files, **options)
-            binary.replace_binary(out, so)
+            if so is not None:
+                binary.replace_binary(out, so)
             os.replace(out, dest)
     finally:
         sys.path[:] = saved_path

@@ -7,7 +7,9 @@ Prints, from one run on this machine (with its load average, core count and Pyth
    plant: set 4 inputs, doStep, get 10 outputs. Its cycle is the floor of this technology; its
    doStep alone the floor of a doStep. ``AUVPlant.fmu`` is stepped the same way in alternating
    blocks (:mod:`cosim.studies.plant_speed`), so the plant's ratio is of one run and one load;
-   so is ``AUVPlantNative.fmu`` (the plant in C, :mod:`cosim.fmus.native`) when a C compiler is there.
+   so is ``AUVPlantNative.fmu`` (the plant in C, :mod:`cosim.fmus.native`) when a C compiler is there;
+   ``pythonfmu`` is the floor with pythonfmu's own binary. With a C compiler the four are timed
+   again in the example C host (:mod:`cosim.studies.c_host_speed`), where no fmpy wrapper is paid.
 2. **Per-FMU doStep in the co-simulation**: case 1 (disturbance eq. 38, rudder stuck at 15 deg at
    1.5 s, oracle fault information) through the master with each controller (BFTC added to the
    case's three), the MPCs at the bench's largest horizon, after one short warm-up run: median and p99 of every instance's doStep (plant, guidance,
@@ -69,9 +71,22 @@ def floor_section(steps: int, rounds: int) -> tuple[list[str], float, float]:
                      f" {np.median(d):>10.4f} ms {np.percentile(d, 99):>8.4f} {np.median(d) / do_step / 1e3:>7.2f}x")
     if "native" in times:   # AUVPlantNative.fmu, the plant in C (cosim.fmus.native)
         native, plant = (float(np.median(times[n][:, 0])) for n in ("native", "plant"))
-        lines.append(f"   native plant (C): cycle {native / cycle:.2f}x the floor's, {plant / native:.1f}x faster than "
-                     f"AUVPlant.fmu's (targets <= 0.5x, >= 20x)")
+        lines.append(f"   native plant (C) through fmpy: cycle {native / cycle:.2f}x the floor's, {plant / native:.1f}x "
+                     f"faster than AUVPlant.fmu's (fmpy's own ctypes wrappers are most of its cycle; see below)")
+        lines += c_host_lines(steps, rounds)
     return lines, cycle, do_step
+
+
+def c_host_lines(steps: int, rounds: int) -> list[str]:
+    """The same cycle in the example C host, no Python host around the FMUs (cosim.studies.c_host_speed)."""
+    from cosim.studies import c_host_speed
+
+    try:
+        times = c_host_speed.measure(steps=steps, rounds=rounds)
+    except c_host_speed.HostUnavailable as e:
+        return [f"   in a C host: not measured ({e})"]
+    return ([f"   in the C host (docs/examples/native_plant_host.c --time), {steps} steps x {rounds} processes each:"]
+            + c_host_speed.report(times, indent="     "))
 
 
 # ---------------------------------------------------------------------- 2. the co-simulation

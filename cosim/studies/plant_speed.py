@@ -24,24 +24,31 @@ from cosim.fmus.builder import BUILD_DIR, ensure_built
 
 FLOOR_SCRIPT = Path(__file__).resolve().parent / "floor_slave.py"
 FLOOR_FMU = BUILD_DIR / "PlantFloor.fmu"
+PYTHONFMU_FLOOR_FMU = BUILD_DIR / "PlantFloorPythonfmu.fmu"
+"""the same floor with pythonfmu 0.7's own C++ binary (the one every pythonfmu FMU has)"""
 INPUTS = ("T1", "T2", "T3", "delta_R_cmd")
 OUTPUTS = ("x", "y", "psi", "u", "v", "r", "delta_R", "tau_X", "tau_Y", "tau_N")
 EQ38 = EQ38_DISTURBANCE.parameters()
 
 
-def build_floor(force: bool = False) -> Path:
-    """Build ``build/PlantFloor.fmu`` (pythonfmu's builder, the FMUs' binary; atomically, when missing or stale)."""
+def build_floor(force: bool = False, own_binary: bool = True) -> Path:
+    """Build ``build/PlantFloor.fmu`` (pythonfmu's builder, the FMUs' binary) or, with ``own_binary=False``,
+    ``build/PlantFloorPythonfmu.fmu`` (pythonfmu's binary); atomically, when missing or stale."""
+    from cosim.fmus.binary import SOURCE
     from cosim.fmus.builder import build_script
 
-    if not force and FLOOR_FMU.exists() and FLOOR_FMU.stat().st_mtime > FLOOR_SCRIPT.stat().st_mtime:
-        return FLOOR_FMU
-    return build_script(FLOOR_SCRIPT, FLOOR_FMU)
+    dest = FLOOR_FMU if own_binary else PYTHONFMU_FLOOR_FMU
+    newest = max(FLOOR_SCRIPT.stat().st_mtime, SOURCE.stat().st_mtime if own_binary else 0.0)
+    if not force and dest.exists() and dest.stat().st_mtime > newest:
+        return dest
+    return build_script(FLOOR_SCRIPT, dest, own_binary=own_binary)
 
 
 def build_both(force: bool = False, native: bool = True) -> dict[str, Path]:
-    """Paths of the floor, the plant FMU and (``native``, when a C compiler is there) AUVPlantNative.fmu,
-    built when missing or stale."""
-    paths = {"floor": build_floor(force), "plant": ensure_built(["AUVPlant"], force=force)["AUVPlant"]}
+    """Paths of the floor (the FMUs' binary; ``pythonfmu``: pythonfmu's own), the plant FMU and (``native``,
+    when a C compiler is there) AUVPlantNative.fmu, built when missing or stale."""
+    paths = {"floor": build_floor(force), "pythonfmu": build_floor(force, own_binary=False),
+             "plant": ensure_built(["AUVPlant"], force=force)["AUVPlant"]}
     if native:
         from cosim.fmus.native import c_compiler
         if c_compiler() is not None:
