@@ -117,3 +117,27 @@ def test_a_model_0p7_off_reads_a_healthy_thruster_as_0p7_and_the_allowance_keeps
             pass
         assert bool(est.detected[1]) is alarm, (uncertainty, est.estimate)
         assert abs(est.estimate[1] - 0.7 * T2_effectiveness) <= 0.05
+
+
+@pytest.mark.parametrize("grace", [0, 5, 30])
+def test_a_thruster_at_its_limit_counts_as_excited_for_exactly_limit_grace_samples(grace):
+    """T1 moving (+-20 N, well above excitation_std) and then held at +50 N: excited on the first
+    ``limit_grace`` samples its acting command is at the limit, not on the next one."""
+    settings = EffectivenessEstimatorSettings(limit_grace=grace)
+    est = EffectivenessEstimator(settings, T_m=T_M)
+    commands = [20.0 * (-1) ** k for k in range(100)] + [50.0] * 60
+    acting = [0.0] * settings.command_delay + commands          # CommandHistory: published -> acts `delay` later
+    nu = np.array([1.5, 0.0, 0.0])
+    at_limit_excited = []
+    for k, T1 in enumerate(commands):
+        est.update(k * settings.sample_time, nu, 0.0)
+        if acting[k] == 50.0:
+            at_limit_excited.append(bool(est.observable[0]))
+        est.published([T1, 0.0, T_M, 0.0])
+    assert at_limit_excited[:grace] == [True] * grace          # the step onto the limit carries e1
+    assert not any(at_limit_excited[grace:])                   # then it is held: frozen
+
+
+def test_limit_grace_must_not_be_negative():
+    with pytest.raises(ValueError, match="limit_grace"):
+        EffectivenessEstimatorSettings(limit_grace=-1)

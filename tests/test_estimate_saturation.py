@@ -1,11 +1,15 @@
-"""The thruster-effectiveness estimate holds while the thruster sits at its limit (issue 18).
+"""The thruster-effectiveness estimate at the thrusters' limits (issue 18).
 
-Cell (ours): case 1's FTMPC (N = 10, Tm = 50 N, the default offset-free law, fault_info = detect),
-a constant 1 N / 3 N m on top of eq. (38), the rudder stuck at +30 deg at 1.5 s, T2 halved 5 s later
-(6.5 s): the loss drives T2 onto its -50 N limit within 0.5 s, where it stays until a 20 deg
-heading change (-20 deg) at 12 s moves it off again. A saturated thruster's force is a constant whatever its
-effectiveness, so the estimate must not move while it is there, and must come within 0.05 of the
-truth once the turn has excited T2 again.
+Cells (ours): case 1's FTMPC (N = 10, Tm = 50 N, the default offset-free law, fault_info = detect),
+the rudder stuck at +30 deg at 1.5 s, T2 weakened later (6.5 s), a 20 deg heading change (-20 deg)
+at 12 s, constant biases on top of eq. (38):
+
+* a 1 N / 3 N m bias, T2 halved: the loss drives T2 from about -34 N onto its -50 N limit. The step
+  onto the limit carries e2 (``limit_grace``): the estimate must be within 0.05 of 0.5 within 0.3 s
+  and stay there, through the turn;
+* a 1 N / -16 N m bias, T2 at 0.7: T2 already sits at its limit when it weakens, so its force is a
+  constant whatever e2 (the bias absorbs it): the estimate must not move and the thruster must be
+  marked not observable for as long as it is held there.
 """
 from __future__ import annotations
 
@@ -16,6 +20,7 @@ import numpy as np
 
 from auv_model.parameters import TABLE1
 from cosim.studies.closed_loop import ActuatorFault, heading_error_deg, run
+from fmu_controller.estimation.effectiveness import EffectivenessEstimatorSettings
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.supervisor import Supervisor
 from fmu_plant.plant import AUVPlantModel
@@ -43,7 +48,7 @@ class T2LostLater(AUVPlantModel):
 
 
 @lru_cache(maxsize=None)
-def saturated_run():
+def weakened_run(bias_N: float, e2: float):
     sup = Supervisor(TubeMPC(MPCSettings(horizon=10, Tm=50.0, actuators="rudder_first")), "detect", True)
     history = []
     sample = sup.sample
@@ -57,22 +62,42 @@ def saturated_run():
 
     def psi_ref(_state):
         return 0.0 if next(steps) * H < TURN_AT - 1e-9 else math.radians(-20.0)
-    df = run(sup, T2LostLater(HALVED_AT, 0.5, disturbance=BiasedDisturbance(EQ38, (0.0, 1.0, 3.0))), STOP, 50.0,
+    df = run(sup, T2LostLater(HALVED_AT, e2, disturbance=BiasedDisturbance(EQ38, (0.0, 1.0, bias_N))), STOP, 50.0,
              psi_ref, ActuatorFault(1.5, alpha=math.radians(30.0)))
     return df, np.array(history)
 
 
-def test_estimate_holds_at_the_limit_and_is_within_0p05_once_excited_again():
-    df, hist = saturated_run()
+def _held_at_limit(df, e2: float, since: float) -> np.ndarray:
+    """Samples from ``since`` on where T2's command has been at its limit for the three samples around
+    (the command acts two samples after it is published)."""
     t = df["time"].to_numpy()
-    at_limit = (np.abs(df["T2_applied"].to_numpy() / 0.5) >= TABLE1.T12_max - 1e-9) & (t >= HALVED_AT)
-    hold = at_limit & (t < TURN_AT)
-    for k in range(1, 4):                                   # away from the edges (the command acts 2 samples on)
-        hold[k:] &= at_limit[:-k]
-        hold[:-k] &= at_limit[k:]
-    assert hold.sum() > 300                                 # saturated for seconds after the loss
-    assert not hist[hold, 3].any()                         # not excited at the limit ...
-    assert np.ptp(hist[hold, 1]) == 0.0                     # ... and its estimate does not move there
-    assert np.all(hist[(t >= HALVED_AT) & (t < TURN_AT), 1] >= 0.45)   # no drift below the truth meanwhile
-    assert abs(hist[-1, 1] - 0.5) <= 0.05                   # excited again by the turn
+    at_limit = (np.abs(df["T2_applied"].to_numpy() / e2) >= TABLE1.T12_max - 1e-9) & (t >= since)
+    held = at_limit.copy()
+    for k in range(1, 4):
+        held[k:] &= at_limit[:-k]
+        held[:-k] &= at_limit[k:]
+    return held
+
+
+def test_a_thrust_lost_as_the_thruster_steps_onto_its_limit_is_found_within_0p05():
+    df, hist = weakened_run(3.0, 0.5)
+    t = df["time"].to_numpy()
+    after = t >= HALVED_AT
+    assert _held_at_limit(df, 0.5, HALVED_AT).any()               # the loss drives T2 onto its limit
+    found = after & (np.abs(hist[:, 1] - 0.5) <= 0.05)
+    assert found.any() and t[found][0] - HALVED_AT <= 0.3
+    assert np.all(np.abs(hist[t >= t[found][0], 1] - 0.5) <= 0.05)  # and holds it, through the turn
     assert np.mean(np.abs(heading_error_deg(df)[t >= STOP - 2.0])) < 0.5        # the turn is flown
+
+
+def test_estimate_holds_while_the_thruster_is_held_at_its_limit():
+    df, hist = weakened_run(-16.0, 0.7)
+    t = df["time"].to_numpy()
+    hold = _held_at_limit(df, 0.7, HALVED_AT) & (t < TURN_AT)
+    grace = EffectivenessEstimatorSettings().limit_grace * H
+    first = t[hold][0]
+    hold &= t > first + grace + 0.05                              # past the grace of the step onto the limit
+    assert hold.sum() > 300                                        # held for seconds after the loss
+    assert not hist[hold, 3].any()                                 # not observable there ...
+    assert np.ptp(hist[hold, 1]) == 0.0                            # ... and its estimate does not move
+    assert np.all(hist[(t >= HALVED_AT) & (t < TURN_AT), 1] >= 0.7 - 0.05)   # no drift below the truth

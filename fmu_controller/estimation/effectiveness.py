@@ -17,9 +17,10 @@ constant command). Recursive least squares with exponential forgetting lambda, r
 Observability: e_i is only seen through the *variation* of T_i within the forgetting memory
 (the bias absorbs a constant T_i). A thruster is "excited" when the exponentially weighted
 standard deviation of its command over that memory is at least ``excitation_std`` and its acting
-command is not at its limit (within ``limit_band`` of T12_max: a saturated thruster gives a
-constant force whatever e_i, which the bias absorbs as well; a thrust lost while saturated is
-learnt once the thruster moves off the limit); otherwise its parameter is frozen (its row and
+command has not been at its limit (within ``limit_band`` of T12_max) for more than ``limit_grace``
+samples: a thruster held saturated gives a constant force whatever e_i, which the bias absorbs as
+well, but the step onto the limit tells e_i; a thrust lost while held saturated is learnt once the
+thruster moves off the limit); otherwise its parameter is frozen (its row and
 column of P untouched, e_i held) and ``observable[i]`` is False. An idle thruster cannot be observed.
 
 The rudder: the force residual uses the measured angle ``delta_R_meas`` (the angle applied over
@@ -77,7 +78,11 @@ class EffectivenessEstimatorSettings:
     excitation_std: float = 2.0
     """a thruster's command must vary with at least this standard deviation over the memory [N]"""
     limit_band: float = 0.5
-    """a thruster whose acting command is within this of its limit T12_max is saturated: not excited [N]"""
+    """a thruster whose acting command is within this of its limit T12_max is saturated: not excited [N]
+    (after ``limit_grace`` samples there)"""
+    limit_grace: int = 30
+    """samples a thruster that has just reached its limit still counts as excited: the step onto the limit
+    carries e_i (a thrust lost as it saturates is found), the constant force after it does not"""
     threshold: float = 0.8
     """e_hat_i below this (times 1 - model_uncertainty) is a fault"""
     model_uncertainty: float = 0.0
@@ -102,8 +107,9 @@ class EffectivenessEstimatorSettings:
         if not (0.0 <= self.model_uncertainty < 1.0):
             raise ValueError(f"model_uncertainty must lie in [0, 1), got {self.model_uncertainty}")
         if min(self.sigma) <= 0 or min(self.P0) <= 0 or self.excitation_std < 0 or self.report_resolution <= 0 \
-                or not self.limit_band >= 0:
-            raise ValueError("sigma, P0 and report_resolution must be > 0, excitation_std and limit_band >= 0")
+                or not self.limit_band >= 0 or self.limit_grace < 0:
+            raise ValueError("sigma, P0 and report_resolution must be > 0, excitation_std, limit_band and "
+                             "limit_grace >= 0")
 
 
 class EffectivenessEstimator(ResidualEstimator):
@@ -124,6 +130,7 @@ class EffectivenessEstimator(ResidualEstimator):
         self.P = self.P_max.copy()
         self.mean = np.zeros(2)          # exponentially weighted mean of T1, T2 commands [N]
         self.var = np.zeros(2)           # ... and variance [N^2]
+        self.at_limit = [0, 0]           # consecutive samples each thruster's acting command is at its limit
         self.below = np.zeros(2, dtype=int)
         self.detected = np.zeros(2, dtype=bool)
         self.detection_time = np.full(2, math.nan)
@@ -186,8 +193,10 @@ class EffectivenessEstimator(ResidualEstimator):
         for i, T in enumerate((T1, T2)):
             mean[i] = lam * mean[i] + (1 - lam) * T
             var[i] = lam * var[i] + (1 - lam) * (T - mean[i]) ** 2
-            # at its limit the thrust is a constant whatever e_i: nothing to learn, the estimate holds
-            excited = math.sqrt(var[i]) >= s.excitation_std and abs(T) < p.T12_max - s.limit_band
+            # held at its limit the thrust is a constant whatever e_i: nothing to learn, the estimate holds
+            at_limit = self.at_limit
+            at_limit[i] = at_limit[i] + 1 if abs(T) >= p.T12_max - s.limit_band else 0
+            excited = math.sqrt(var[i]) >= s.excitation_std and at_limit[i] <= s.limit_grace
             if excited and not observable[i]:
                 # what was known of e_i is as old as the last excitation: its variance restarts at P0 (and
                 # its correlations at 0), so what the bias absorbed meanwhile goes back to e_i
