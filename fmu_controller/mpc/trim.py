@@ -182,7 +182,7 @@ class _Solver:
             hard()
             sol = hr
             # infeasible (DAQP's answer then violates the rows or the bounds): the elastic step
-            if not (np.max(np.abs(J @ sol - b)) <= 1e-9 and np.all(sol >= lb_s - 1e-9) and np.all(sol <= ub_s + 1e-9)):
+            if not (np.abs(J @ sol - b).max() <= 1e-9 and (sol >= lb_s - 1e-9).all() and (sol <= ub_s + 1e-9).all()):
                 ea = elastic.args
                 ea[0][:] = (W + PENALTY * J.T @ J).ravel(order="F")
                 ea[1][:] = -PENALTY * J.T @ b
@@ -190,9 +190,9 @@ class _Solver:
                 ea[7][:] = xs
                 elastic()
                 sol = elastic.res[0]
-            if not np.all(np.isfinite(sol)):
+            if not np.isfinite(sol).all():
                 break
-            step = np.max(np.abs(sol - xs))
+            step = np.abs(sol - xs).max()
             xs[:] = sol
             if step < 1e-9:
                 converged = True
