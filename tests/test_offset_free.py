@@ -204,3 +204,31 @@ def test_through_the_fmus_constant_yaw_moment_and_stuck_rudder(fault_info):
     assert steady_error_deg(df) < STEADY_BAND_DEG
     assert df["T1_effectiveness_est"].iloc[-1] == 1.0
     assert abs(df["T2_effectiveness_est"].iloc[-1] - 0.5) <= 0.05
+
+
+@pytest.mark.parametrize("estimation", [True, False])
+def test_a_sample_that_recomputes_the_target_leaves_a_due_relinearisation_to_the_next(estimation):
+    """u jumps by 0.1 m/s (beyond TARGET_U_TOL and relin_tol's 0.05): with the offset-free law that
+    sample recomputes the target and the next re-linearises; the paper's law (no target per sample)
+    re-linearises at once."""
+    from fmu_controller.signals import Measurement
+    law = TubeMPC(MPCSettings(horizon=10, Tm=50.0, disturbance_estimation=estimation))
+    linearised = []
+    original = law._linearise
+
+    def record(*args, **kwargs):
+        linearised.append(True)
+        return original(*args, **kwargs)
+    law._linearise = record
+    per_sample = []
+    for k, u in enumerate([1.5] * 5 + [1.6] * 3):
+        linearised.clear()
+        key = law._target_key
+        law.step(Measurement(0.01 * k, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0), 0.0, FaultInfo())
+        per_sample.append(("target" if key is not None and law._target_key is not key else "")
+                          + ("lin" if linearised else ""))
+    jump = 5
+    if estimation:
+        assert per_sample[jump] == "target" and per_sample[jump + 1] == "lin"
+    else:
+        assert per_sample[jump] == "lin" and per_sample[jump + 1] == ""

@@ -304,15 +304,20 @@ class TubeMPC:
         x[3:7] = Theta_on_way
         x[7] = u
         x[8:12] = e4
+        retargeted = False
         if self.estimator is not None:
             x[12:15] = self.d_hat
+            previous = self._target_key
             x[15:] = self._steady_target(mode, fault, u, e4).y
+            retargeted = previous is not None and self._target_key is not previous
         k.prep()
-        # A and B re-used while (u, v, r) of z_pred stay within relin_tol of the last linearisation
+        # A and B re-used while (u, v, r) of z_pred stay within relin_tol of the last linearisation; a sample
+        # that has just recomputed the target leaves a due re-linearisation to the next (the two would double
+        # the sample's time: they are the slowest things a sample does)
         key, tol = mode.lin_key, s.relin_tol
         v_pred, r_pred = float(k.aux[1]), float(k.aux[2])
-        if key is None or not (abs(u - key[0]) <= tol[0] and abs(v_pred - key[1]) <= tol[1]
-                               and abs(r_pred - key[2]) <= tol[2]):
+        if key is None or not (retargeted or (abs(u - key[0]) <= tol[0] and abs(v_pred - key[1]) <= tol[1]
+                                              and abs(r_pred - key[2]) <= tol[2])):
             self._linearise(mode, (u, v_pred, r_pred))
             k.prep()
         status, cost, ok = STATUS_SOLVED, 0.0, False
