@@ -103,3 +103,21 @@ def test_a_sample_off_the_limit_starts_the_count_again(law, weak_T1):
     seq = [at] * ALARM_SAMPLES + [off] + [at] * ALARM_SAMPLES
     assert not any(law._saturation_alarm(weak_T1, th, 2.0, 2 * band) for th in seq)
     assert law._saturation_alarm(weak_T1, at, 2.0, 2 * band)
+
+
+def test_an_input_without_authority_neither_limits_omega_nor_divides_by_zero():
+    """The rudder at u = 0 (Tm = 0) has a zero column in B and so a zero row in K: eps of Omega(eps)
+    is then set by the inputs that act, as if the idle one were not there, with no division by zero."""
+    import warnings
+
+    from fmu_controller.mpc.tube import make_tube
+    A = np.array([[1.0, 0.0, 0.01], [0.0, 0.98, 0.0], [0.0, 0.001, 0.97]])
+    B2 = np.array([[0.0, 0.0], [0.002, 0.002], [0.004, -0.004]])
+    B3 = np.hstack([B2, np.zeros((3, 1))])
+    Q, w = np.diag([10.0, 1.0, 5.0]), np.array([1e-4, 1e-4, 1e-4])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        two = make_tube(A, B2, Q, np.eye(2), w, np.array([-50.0, -50.0]), np.array([50.0, 50.0]))
+        three = make_tube(A, B3, Q, np.eye(3), w, np.array([-50.0, -50.0, -0.5]), np.array([50.0, 50.0, 0.5]))
+    assert np.all(three.K[2] == 0.0)
+    assert np.isfinite(three.eps) and three.eps == pytest.approx(two.eps, rel=1e-9)

@@ -70,10 +70,12 @@ def make_tube(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, w_bar:
     # z'Pz <= 2 eps^2 of |k_i z| is sqrt(2) eps sqrt(k_i P^-1 k_i').
     Pinv = np.linalg.inv(P)
     room = np.minimum(-lb_t, ub_t)
-    if np.any(room <= 0):
+    gain = np.sqrt(2.0 * np.einsum("ij,jk,ik->i", K, Pinv, K))
+    acting = gain > 0.0                            # an input without authority (the rudder at u = 0) has K_i = 0
+    if np.any(room <= 0) or not acting.any():
         eps = 0.0
     else:
-        eps = float(np.min(room / np.sqrt(2.0 * np.einsum("ij,jk,ik->i", K, Pinv, K))))
+        eps = float(np.min(room[acting] / gain[acting]))
     # a box inside the ellipsoid: inside the ball of radius sqrt(2 eps^2 / lambda_max(P))
     radius = np.sqrt(2.0 * eps ** 2 / max(np.linalg.eigvalsh(P)))
     terminal_box = np.full(3, radius / np.sqrt(3.0))
