@@ -43,6 +43,17 @@ class ControllerSettings:
         0.0, "thruster detector: relative error of the prediction model's gains it allows; a thrust loss is "
         "declared below 0.8 x (1 - this) effectiveness (a model k times off reads a healthy thruster as k)",
         "1", 0.0, 0.9)
+    detect_false_alarm_rate: float = setting(
+        0.01, "noisy sensors: false alarms per hour each detector's threshold is set from (the rudder's CUSUM, "
+        "each thruster's GLR; docs/estimation.md gives the formulas)", "1/h", 1e-9, 1e4)
+    detect_cusum_threshold: float = setting(0.0, "noisy rudder sensor: threshold h of the rudder CUSUM on the "
+                                            "normalised angle residual (0: set from detect_false_alarm_rate)",
+                                            "1", 0.0, 1e6)
+    detect_rudder_shift: float = setting(math.radians(0.5), "noisy rudder sensor: stuck offset beyond the "
+                                         "sensor's bias the rudder CUSUM is tuned for", "rad", 1e-9, math.pi)
+    detect_glr_threshold: float = setting(0.0, "noisy sensors: threshold c of each thruster's GLR test "
+                                          "(e_hat - 1) / std < -c (0: set from detect_false_alarm_rate)",
+                                          "1", 0.0, 1e3)
     d_bar_X: float = setting(0.5, "disturbance bound |d_X| <= d_bar_X", "N", 0.0, 1e4)
     d_bar_Y: float = setting(0.3, "disturbance bound |d_Y| <= d_bar_Y", "N", 0.0, 1e4)
     d_bar_N: float = setting(0.5, "disturbance bound |d_N| <= d_bar_N", "N.m", 0.0, 1e4)

@@ -11,6 +11,7 @@ from auv_model.parameters import TABLE1
 
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.estimation.effectiveness import EffectivenessEstimator, EffectivenessEstimatorSettings
+from fmu_controller.estimation.state_filter import StateFilter
 from fmu_controller.settings import FAULT_INFO
 from fmu_controller.signals import Command, FaultInfo, Measurement
 
@@ -29,6 +30,10 @@ class Supervisor:
     values are the FMUs' ``T*_effectiveness_est`` outputs) but informs the law only in "detect".
     With ``fault_tolerant`` False the law is always told the actuators are healthy (the
     conventional controller), though detection is still reported.
+
+    ``state_filter`` (``estimation.state_filter``; None with ideal sensors, where it is bypassed): the
+    measured x, y, psi, u, v, r are replaced by the filter's estimate before the detectors and the law
+    see them, and the thruster detector decides on the filter's estimate of e_1, e_2 and its variance.
     """
 
     law: object
@@ -39,17 +44,25 @@ class Supervisor:
     """None: made at the first sample with T_m from the law's settings (``law.s.T_m``, else 0)"""
     model_uncertainty: float = 0.0
     """the thruster detector's allowance for the prediction model's gain error (``EffectivenessEstimatorSettings``)"""
+    state_filter: StateFilter | None = None
+    false_alarm_rate: float = 0.01
+    """false alarms per hour the thruster detector's GLR threshold is set from (with a state filter) [1/h]"""
+    glr_threshold: float = 0.0
+    """the thruster detector's GLR threshold c [std]; 0: from ``false_alarm_rate``"""
     oracle_latched_alpha: float | None = None
     last_valid_rudder: float = 0.0
+    last_measurement: Measurement | None = None
+    """what the detectors and the law saw at the last sample (the estimate with a state filter)"""
 
     def __post_init__(self):
         if self.fault_info not in FAULT_INFO:
             raise ValueError(f"fault_info = {self.fault_info!r}; use one of {', '.join(map(repr, FAULT_INFO))}")
 
     def sample(self, meas: Measurement, psi_ref: float, oracle: FaultInfo = FaultInfo(),
-               rudder_valid: bool = True) -> tuple[Command, FaultInfo]:
-        """One sample. ``rudder_valid`` False (a rudder sensor fault): the measured angle is replaced
-        by the last valid one and not fed to the detector."""
+               rudder_valid: bool = True, valid: dict | None = None) -> tuple[Command, FaultInfo]:
+        """One sample. ``rudder_valid`` False (a rudder sensor fault, or no fresh rudder sample): the
+        measured angle is replaced by the last valid one and not fed to the detector. ``valid``: each
+        sensor channel's valid flag by name (for the state filter; missing: valid)."""
         if rudder_valid:
             self.last_valid_rudder = float(meas.delta_R_meas)
             detected = self.detector.update(meas.t, meas.delta_R_meas)
@@ -58,15 +71,24 @@ class Supervisor:
             detected = self.detector.detected
         if self.thrusters is None:
             self.thrusters = self._make_thrusters()
+        external = None
+        if self.state_filter is not None:
+            est = self.state_filter.update(meas.t, {n: getattr(meas, n) for n in ("x", "y", "psi", "u", "v", "r")},
+                                           valid or {}, meas.delta_R_meas)
+            meas = replace(meas, **dict(zip(("x", "y", "psi", "u", "v", "r"), map(float, est))))
+            external = self.state_filter.effectiveness
         if self.fault_info == "oracle":
             known = self._oracle(meas, oracle)
-            self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, known.rudder_stuck)
+            self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, known.rudder_stuck, external)
         else:
-            e = self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, detected)
+            e = self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, detected, external)
             known = FaultInfo(detected, self.detector.alpha_est if detected else 0.0, float(e[0]), float(e[1]))
         cmd = self.law.step(meas, psi_ref, known if self.fault_tolerant else FaultInfo())
         self.detector.published(cmd.delta_R_cmd)
         self.thrusters.published((cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd))
+        if self.state_filter is not None:
+            self.state_filter.published((cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd))
+        self.last_measurement = meas
         return cmd, known
 
     def _make_thrusters(self) -> EffectivenessEstimator:
@@ -77,7 +99,8 @@ class Supervisor:
         delay = 2 if getattr(settings, "delay_compensation", True) else 1
         return EffectivenessEstimator(EffectivenessEstimatorSettings(
             sample_time=float(getattr(settings, "sample_time", getattr(self.law, "T", 0.01))), command_delay=delay,
-            model_uncertainty=float(self.model_uncertainty)),
+            model_uncertainty=float(self.model_uncertainty), noise_aware=self.state_filter is not None,
+            false_alarm_rate=float(self.false_alarm_rate), glr_threshold=float(self.glr_threshold)),
             getattr(self.law, "p", None) or TABLE1, T_m)
 
     @property
@@ -100,7 +123,8 @@ class Supervisor:
     def to_dict(self) -> dict:
         return {"detector": self.detector.to_dict(), "law": self.law.to_dict(),
                 "thrusters": None if self.thrusters is None else self.thrusters.to_dict(),
-                "oracle_latched_alpha": self.oracle_latched_alpha, "last_valid_rudder": self.last_valid_rudder}
+                "oracle_latched_alpha": self.oracle_latched_alpha, "last_valid_rudder": self.last_valid_rudder,
+                "state_filter": None if self.state_filter is None else self.state_filter.to_dict()}
 
     def load(self, d: dict) -> None:
         self.detector.load(d["detector"])
@@ -111,3 +135,5 @@ class Supervisor:
             self.thrusters.load(d["thrusters"])
         self.oracle_latched_alpha = d.get("oracle_latched_alpha")
         self.last_valid_rudder = float(d.get("last_valid_rudder", 0.0))
+        if self.state_filter is not None and d.get("state_filter"):
+            self.state_filter.load(d["state_filter"])

@@ -269,6 +269,8 @@ def load_case(case: str | Path) -> Case:
             raise missing_preset(form.sensors, preset, path)
         values = preset_parameters(form.sensors, preset, read_toml(preset, CaseError), path)
         fmus[PLANT]["parameters"] = {**values, **fmus[PLANT]["parameters"]}
+        if CONTROLLER_INSTANCE in fmus:      # the controllers' state filter and detectors are tuned from the same
+            fmus[CONTROLLER_INSTANCE]["parameters"] = {**values, **fmus[CONTROLLER_INSTANCE]["parameters"]}
     controllers = {name: ControllerConfig(name, spec.fmu, spec.label or name, dict(spec.parameters))
                    for name, spec in form.controllers.items()}
     figures = {k: v for k, v in form.figures.model_dump().items() if v is not None}

@@ -42,6 +42,15 @@ thruster then reads at least 0.7 and is not declared faulty below threshold 0.8 
 ``report_resolution``, moved only when the estimate is 3/4 of a quantum away (so
 |reported - estimate| < 0.75 quantum), 1 until detection, so a controller builds one mode per
 fault, not one per sample.
+
+Noisy sensors (``noise_aware``, with the controllers' state filter): the estimate is not this RLS but the
+state filter's e_1, e_2 and their variances (``StateFilter.effectiveness``, passed as ``external``: a
+prediction-error estimate from the raw measurements; the RLS on differenced estimates of nu is biased in
+closed loop). The excitation check, the threshold, the persistence and the reporting are as above, and the
+decision also needs the loss to be significant: a windowed GLR test (``estimation.sequential_test``)
+z_i = (e_hat_i - 1) / sqrt(var_i) < -c, with c = ``glr_threshold`` or, when 0,
+``glr_threshold(false_alarm_rate, glr_memory)`` (``glr_memory``: the estimate's correlation time, about
+independent looks every 2 s). ``noise_aware`` False, the default, is the test above, unchanged.
 """
 from __future__ import annotations
 
@@ -52,6 +61,7 @@ import numpy as np
 
 from auv_model.parameters import AUVParameters, TABLE1
 from fmu_controller.estimation.force_residual import ResidualEstimator
+from fmu_controller.estimation.sequential_test import glr_threshold
 
 __all__ = ["EffectivenessEstimatorSettings", "EffectivenessEstimator"]
 
@@ -90,11 +100,27 @@ class EffectivenessEstimatorSettings:
     """quantum of the reported effectiveness after detection; it moves when the estimate is 3/4 of a quantum away"""
     rk4_substeps: int = 2
     """RK4 sub-steps of the one-step prediction"""
+    noise_aware: bool = False
+    """rows scaled per sample by the state filter's residual std and the GLR test (module doc)"""
+    false_alarm_rate: float = 0.01
+    """false alarms per hour the GLR threshold is set from (``noise_aware``, ``glr_threshold`` = 0) [1/h]"""
+    glr_threshold: float = 0.0
+    """c of the GLR test z < -c [std]; 0: from ``false_alarm_rate``"""
+    glr_memory: float = 2.0
+    """the external estimate's correlation time [s]: one independent look at the GLR statistic per this"""
+
+    @property
+    def glr_c(self) -> float:
+        """The GLR threshold in use: ``glr_threshold`` or the one set from ``false_alarm_rate``."""
+        return self.glr_threshold or glr_threshold(self.false_alarm_rate, self.glr_memory)
 
     def __post_init__(self):
         if not (0.0 < self.forgetting <= 1.0 and 0.0 < self.excitation_forgetting < 1.0):
             raise ValueError(f"forgetting must lie in (0, 1] and excitation_forgetting in (0, 1), got "
                              f"{self.forgetting}, {self.excitation_forgetting}")
+        if not (self.false_alarm_rate > 0 and self.glr_threshold >= 0 and self.glr_memory > 0):
+            raise ValueError(f"need false_alarm_rate > 0, glr_threshold >= 0 and glr_memory > 0, got "
+                             f"{self.false_alarm_rate}, {self.glr_threshold}, {self.glr_memory}")
         if not self.sample_time > 0 or self.command_delay < 1 or self.persistence < 1:
             raise ValueError("need sample_time > 0, command_delay >= 1 and persistence >= 1")
         if not (0.0 < self.threshold < 1.0):
@@ -129,6 +155,9 @@ class EffectivenessEstimator(ResidualEstimator):
         self.detection_time = np.full(2, math.nan)
         self.reported = np.ones(2)
         self.observable = np.zeros(2, dtype=bool)
+        self.z = np.zeros(2)
+        """the GLR statistic (e_hat_i - 1) / std of each thruster (``noise_aware``; 0 otherwise)"""
+        self._c = settings.glr_c if settings.noise_aware else 0.0
         self._step = self._make_step()
         self._step.args[3][:] = 1.0        # the mask: b_Y, b_N always active
         self._cap_all = float(np.max(settings.P0))
@@ -154,7 +183,8 @@ class EffectivenessEstimator(ResidualEstimator):
         T1, T2 = T12
         return np.array([[T1, T2, 1.0, 0.0], [self.p.L1 * T1, -self.p.L2 * T2, 0.0, 1.0]])
 
-    def update(self, t: float, nu, delta_R_meas: float, rudder_known_stuck: bool = False) -> np.ndarray:
+    def update(self, t: float, nu, delta_R_meas: float, rudder_known_stuck: bool = False,
+               external=None) -> np.ndarray:
         """Feed the measurement at t_k [s]; returns ``reported`` [e1, e2], shape (2,).
 
         Parameters
@@ -167,6 +197,8 @@ class EffectivenessEstimator(ResidualEstimator):
             Rudder angle measured at t_k, applied over [t_{k-1}, t_k] [rad].
         rudder_known_stuck : bool
             The rudder detector (or oracle) has declared the rudder stuck.
+        external : (e_hat (2,), var (2,)), optional
+            ``noise_aware``: the state filter's estimate of [e1, e2] and its variances, used instead of the RLS.
         """
         nu = np.asarray(nu, dtype=float)
         if nu.shape != (3,) or not np.all(np.isfinite(nu)) or not math.isfinite(delta_R_meas):
@@ -196,7 +228,12 @@ class EffectivenessEstimator(ResidualEstimator):
                 self.P[i, i] = self.P_max[i, i]
             observable[i] = excited
         if abs(delta_R_meas - dR) <= s.rudder_residual_tol or rudder_known_stuck:
-            self._step_rls(nu, (T1, T2, T3, delta_R_meas))
+            if external is None:
+                self._step_rls(nu, (T1, T2, T3, delta_R_meas))
+        if external is not None:
+            e_ext, var_ext = external
+            self.theta[:2] = np.asarray(e_ext, dtype=float) - 1.0
+            self.P[0, 0], self.P[1, 1] = (float(v) for v in var_ext)
         self.nu_prev = nu
         self._detect(t)
         return self.reported.copy()
@@ -258,8 +295,13 @@ class EffectivenessEstimator(ResidualEstimator):
         s, theta = self.s, self.theta
         e = [min(1.0, max(0.0, 1.0 + float(theta[i]))) for i in range(2)]   # :attr:`estimate`, in scalars
         threshold = s.threshold * (1.0 - s.model_uncertainty)
+        significant = [True, True]
+        if s.noise_aware:
+            for i in range(2):
+                self.z[i] = (e[i] - 1.0) / math.sqrt(max(self.P[i, i], 1e-300))
+                significant[i] = self.z[i] < -self._c
         for i in range(2):
-            if self.observable[i] and e[i] < threshold:
+            if self.observable[i] and e[i] < threshold and significant[i]:
                 self.below[i] += 1
             elif self.observable[i]:
                 self.below[i] = 0
@@ -275,7 +317,7 @@ class EffectivenessEstimator(ResidualEstimator):
         return {"theta": self.theta.tolist(), "P": self.P.tolist(), "mean": self.mean.tolist(),
                 "var": self.var.tolist(), "below": self.below.tolist(), "detected": self.detected.tolist(),
                 "detection_time": self.detection_time.tolist(), "reported": self.reported.tolist(),
-                "observable": self.observable.tolist(),
+                "observable": self.observable.tolist(), "z": self.z.tolist(),
                 "nu_prev": None if self.nu_prev is None else self.nu_prev.tolist(),
                 "commands": self.commands.to_dict()}
 
@@ -287,5 +329,6 @@ class EffectivenessEstimator(ResidualEstimator):
         self.detection_time = np.array(d["detection_time"], dtype=float)
         self.reported = np.array(d["reported"], dtype=float)
         self.observable = np.array(d["observable"], dtype=bool)
+        self.z = np.array(d.get("z", [0.0, 0.0]), dtype=float)
         self.nu_prev = None if d["nu_prev"] is None else np.array(d["nu_prev"], dtype=float)
         self.commands.load(d["commands"])

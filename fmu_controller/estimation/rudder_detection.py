@@ -15,6 +15,17 @@ not on the rudder servo). The threshold therefore only has to clear rounding and
 tolerance: ``threshold`` = 0.25 deg by default, with ``persistence`` = 3 consecutive samples.
 On detection alpha is estimated as the mean measured angle over the persistence window and
 the fault is latched (a stuck rudder is assumed to stay stuck).
+
+With a noisy rudder sensor (``noise_std`` > 0: the std of the residual, from the rudder sensor's
+settings sqrt(noise^2 + quantum^2 / 12)) the decision is a two-sided CUSUM
+(``estimation.sequential_test``) on the signed residual of the closest command divided by that std,
+z_k = (delta_R_meas_k - sat(c)) / noise_std, with an allowed band of ``bias_bound`` / noise_std either
+way (the sensor's bias, which is not observable while the rudder follows its command), tuned for a
+stuck offset of ``shift`` [rad] beyond the band (k_a = shift / (2 noise_std)); its threshold h is
+``cusum_h`` or, when that is 0, the h at which the test false-alarms ``false_alarm_rate`` times an
+hour (Siegmund's approximation: ``sequential_test.cusum_threshold``). Alpha is then the mean measured
+angle over the samples since the statistic last left zero (at most 10). ``noise_std`` = 0, the
+default, is the fixed-threshold test above, unchanged.
 """
 from __future__ import annotations
 
@@ -23,6 +34,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from auv_model.parameters import TABLE1
+from fmu_controller.estimation.sequential_test import Cusum, cusum_threshold
 
 
 @dataclass
@@ -35,6 +47,19 @@ class RudderStuckDetector:
     threshold: float = math.radians(0.25)
     persistence: int = 3
     history: int = 2
+    noise_std: float = 0.0
+    """std of the residual [rad]; 0: the noise-free fixed-threshold test"""
+    bias_bound: float = 0.0
+    """the sensor's bias bound [rad] (an allowed band of the CUSUM)"""
+    shift: float = math.radians(0.5)
+    """stuck offset beyond the band the CUSUM is tuned for [rad]"""
+    false_alarm_rate: float = 0.01
+    """false alarms per hour the CUSUM threshold is set from (when ``cusum_h`` = 0) [1/h]"""
+    cusum_h: float = 0.0
+    """the CUSUM threshold; 0: from ``false_alarm_rate``"""
+    sample_time: float = 0.01
+    """[s], for the rate"""
+    cusum: Cusum | None = None
     _commands: deque = field(default_factory=deque, repr=False)
     _window: list = field(default_factory=list, repr=False)
     detected: bool = False
@@ -45,6 +70,12 @@ class RudderStuckDetector:
         if self.threshold <= 0 or self.persistence < 1 or self.history < 1:
             raise ValueError("threshold must be > 0, persistence and history >= 1")
         self._commands = deque(maxlen=self.history)
+        if self.noise_std < 0 or self.bias_bound < 0:
+            raise ValueError(f"noise_std and bias_bound must be >= 0, got {self.noise_std}, {self.bias_bound}")
+        if self.noise_std > 0:
+            h = self.cusum_h or cusum_threshold(self.false_alarm_rate, self.shift / self.noise_std, self.sample_time)
+            self.cusum = Cusum(h, self.shift / self.noise_std)
+            self._commands.append(0.0)     # the rudder's start value, acting until the first command arrives
 
     def _sat(self, c: float) -> float:
         return min(max(c, self.delta_min), self.delta_max)
@@ -54,8 +85,21 @@ class RudderStuckDetector:
             return 0.0
         return min(abs(delta_meas - self._sat(c)) for c in self._commands)
 
+    def signed_residual(self, delta_meas: float) -> float:
+        """delta_meas - sat(c) for the recorded command c closest to it (0 before any command)."""
+        if not self._commands:
+            return 0.0
+        return min((delta_meas - self._sat(c) for c in self._commands), key=abs)
+
+    @property
+    def statistic(self) -> float:
+        """The CUSUM statistic (0 in the noise-free test)."""
+        return 0.0 if self.cusum is None else self.cusum.statistic
+
     def update(self, t: float, delta_meas: float) -> bool:
         """Feed one measured angle; returns True once the fault is (or was) detected."""
+        if self.cusum is not None:
+            return self._update_cusum(t, delta_meas)
         if self.detected:
             return True
         if self.residual(delta_meas) > self.threshold:
@@ -68,15 +112,28 @@ class RudderStuckDetector:
             self.detection_time = t
         return self.detected
 
+    def _update_cusum(self, t: float, delta_meas: float) -> bool:
+        c = self.cusum
+        alarm = c.update(self.signed_residual(delta_meas) / self.noise_std, self.bias_bound / self.noise_std)
+        if not self.detected:
+            self._window = (self._window + [delta_meas])[-max(1, min(c.run, 10)):] if c.run else []
+        if alarm and not self.detected:
+            self.detected, self.detection_time = True, t
+            self.alpha_est = sum(self._window) / len(self._window) if self._window else delta_meas
+        return self.detected
+
     def published(self, command: float) -> None:
         """Record the rudder command the controller has just published."""
         self._commands.append(command)
 
     def to_dict(self) -> dict:
         return {"commands": list(self._commands), "window": list(self._window), "detected": self.detected,
-                "alpha_est": self.alpha_est, "detection_time": self.detection_time}
+                "alpha_est": self.alpha_est, "detection_time": self.detection_time,
+                "cusum": None if self.cusum is None else self.cusum.to_dict()}
 
     def load(self, d: dict) -> None:
         self._commands = deque(d["commands"], maxlen=self.history)
         self._window = list(d["window"])
         self.detected, self.alpha_est, self.detection_time = d["detected"], d["alpha_est"], d["detection_time"]
+        if self.cusum is not None and d.get("cusum"):
+            self.cusum.load(d["cusum"])

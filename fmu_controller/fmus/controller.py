@@ -40,12 +40,15 @@ import time
 from typing import Any
 
 from auv_model.parameters import TABLE1, AUVParameters
+from fmu_common.sensor_settings import CHANNELS, SensorSettings, is_ideal
 from fmu_common.slave import InputError, SafeSlave
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
+from fmu_controller.estimation.state_filter import StateFilter
 from fmu_controller.settings import ControllerSettings
 from fmu_controller.signals import FaultInfo, Measurement
 from fmu_controller.supervisor import Supervisor
 
+_STATE = (("x", "m"), ("y", "m"), ("psi", "rad"), ("u", "m/s"), ("v", "m/s"), ("r", "rad/s"))
 RUDDER_SENSOR_TOL = 1e-6
 """A measured rudder angle more than this outside [delta_R_min, delta_R_max] [rad] is a sensor fault."""
 
@@ -71,7 +74,11 @@ class ControllerSlave(SafeSlave):
             self.declare(f"fault_T{k}_effectiveness", "input", 1.0,
                          f"oracle: effectiveness of thruster T{k} in [0, 1], 0 = dead (fault_info = oracle)",
                          "1", min=0.0, max=1.0)
+        for ch in CHANNELS:
+            self.declare(f"{ch.name}_valid", "input", True, f"{ch.text}: the channel's valid flag (plant."
+                         f"{ch.name}_valid; false: the sample was lost, the value held)")
         self.declare_settings(ControllerSettings)
+        self.declare_settings(SensorSettings, prefix="state filter and detectors, tuned from the plant's sensor: ")
         self.declare_law_parameters()
         for row in AUVParameters.describe():  # the prediction model's parameters, named as the plant's
             self.declare(row["name"], "parameter", float(row["value"]),
@@ -96,6 +103,21 @@ class ControllerSlave(SafeSlave):
         self.declare("rudder_sensor_fault", "output", False,
                      f"delta_R_meas lies outside the rudder range [delta_R_min, delta_R_max] (+-{RUDDER_SENSOR_TOL:g} rad):"
                      " a sensor fault, not a stuck rudder; the last valid measurement is used meanwhile")
+        for name, unit in _STATE:
+            self.declare(f"{name}_est", "output", 0.0, f"the estimate of {name} the laws use (the state filter's; "
+                         f"the measured {name} with ideal sensors)", unit)
+        for name, unit in _STATE:
+            sq = {"m": "m2", "rad": "rad2", "m/s": "m2/s2", "rad/s": "rad2/s2"}[unit]
+            self.declare(f"{name}_var", "output", 0.0, f"the state filter's variance of {name} (0 with ideal "
+                         f"sensors)", sq)
+        for name, _ in _STATE:
+            self.declare(f"{name}_innov", "output", 0.0, f"the last normalised innovation of measured {name} "
+                         f"(innovation / its predicted std; 0 with ideal sensors)", "1")
+        self.declare("rudder_cusum", "output", 0.0, "the rudder detector's CUSUM statistic (noisy rudder sensor; "
+                     "0 otherwise)", "1")
+        for k in (1, 2):
+            self.declare(f"T{k}_glr", "output", 0.0, f"thruster T{k}'s GLR statistic (e_hat - 1) / std (noisy "
+                         f"sensors; 0 otherwise)", "1")
         self._supervisor = None
         self._rudder_range = (-math.inf, math.inf)
 
@@ -121,10 +143,26 @@ class ControllerSlave(SafeSlave):
     def on_exit_initialization(self):
         params = self.model_parameters()
         self._rudder_range = (params.delta_R_min - RUDDER_SENSOR_TOL, params.delta_R_max + RUDDER_SENSOR_TOL)
+        sensors = self.read_settings(SensorSettings)
+        rudder_std = math.sqrt(sensors.rudder_noise ** 2 + sensors.rudder_quantum ** 2 / 12.0)
         detector = RudderStuckDetector(delta_min=params.delta_R_min, delta_max=params.delta_R_max,
-                                       threshold=self.detect_threshold, persistence=int(self.detect_persistence))
+                                       threshold=self.detect_threshold, persistence=int(self.detect_persistence),
+                                       noise_std=rudder_std, bias_bound=abs(sensors.rudder_bias),
+                                       shift=float(self.detect_rudder_shift),
+                                       false_alarm_rate=float(self.detect_false_alarm_rate),
+                                       cusum_h=float(self.detect_cusum_threshold), sample_time=float(self.sample_time))
+        state_filter = None
+        if not is_ideal(sensors):
+            state_filter = StateFilter(sensors, params, float(self.sample_time), float(self.Tm),
+                                       (self.d_bar_X, self.d_bar_Y, self.d_bar_N),
+                                       2 if getattr(self, "delay_compensation", True) else 1)
         self._supervisor = Supervisor(self.make_law(), self.fault_info, bool(self.fault_tolerant), detector,
-                                      model_uncertainty=float(self.detect_model_uncertainty))
+                                      model_uncertainty=float(self.detect_model_uncertainty),
+                                      state_filter=state_filter, false_alarm_rate=float(self.detect_false_alarm_rate),
+                                      glr_threshold=float(self.detect_glr_threshold))
+        if detector.cusum is not None:
+            self.info(f"rudder CUSUM: residual std {rudder_std:.4g} rad, band {abs(sensors.rudder_bias):.4g} rad, "
+                      f"threshold h = {detector.cusum.h:.4g} ({self._rate(detector):.3g} false alarms per hour)")
         self.T3 = float(self.Tm)
 
     def on_step(self, t, h):
@@ -152,17 +190,41 @@ class ControllerSlave(SafeSlave):
                              f"[{lo:.6g}, {hi:.6g}] rad; not used (the last valid measurement is), not taken as a "
                              f"stuck rudder")
             self.rudder_sensor_fault = not rudder_valid
+        rudder_valid = rudder_valid and bool(self.rudder_valid)
         meas = Measurement(t, self.x, self.y, self.psi, self.u, self.v, self.r, self.delta_R_meas)
+        valid = {ch.name: bool(getattr(self, f"{ch.name}_valid")) for ch in CHANNELS}
         oracle = FaultInfo(bool(self.fault_rudder_stuck), float(self.fault_rudder_stuck_angle),
                            float(self.fault_T1_effectiveness), float(self.fault_T2_effectiveness),
                            bool(self.fault_rudder_stuck_at_current))
-        cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle, rudder_valid=rudder_valid)
+        cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle, rudder_valid=rudder_valid, valid=valid)
+        self._estimate_outputs(meas)
         self.fault_detected = known.rudder_stuck
         self.fault_angle_est = known.alpha if known.rudder_stuck else 0.0
         self.T1_effectiveness_est, self.T2_effectiveness_est = self._supervisor.effectiveness_estimate
         self.T1, self.T2, self.T3, self.delta_R_cmd = cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd
         self.cost, self.status = float(cmd.cost), int(cmd.status)
         self.solve_time = time.perf_counter() - start
+
+    @staticmethod
+    def _rate(detector) -> float:
+        from fmu_controller.estimation.sequential_test import cusum_false_alarm_rate
+        return cusum_false_alarm_rate(detector.cusum.h, detector.cusum.shift, detector.sample_time)
+
+    def _estimate_outputs(self, meas: Measurement) -> None:
+        """The estimate the laws used, the filter's variances and innovations, the detectors' statistics."""
+        sup = self._supervisor
+        seen = sup.last_measurement or meas
+        for name, _ in _STATE:
+            setattr(self, f"{name}_est", float(getattr(seen, name)))
+        f = sup.state_filter
+        if f is not None:
+            for (name, _), var in zip(_STATE, f.variance):
+                setattr(self, f"{name}_var", float(var))
+            for name, _ in _STATE:
+                setattr(self, f"{name}_innov", float(f.innovation[name]))
+        self.rudder_cusum = float(sup.detector.statistic)
+        if sup.thrusters is not None:
+            self.T1_glr, self.T2_glr = (float(z) for z in sup.thrusters.z)
 
     def internal_state(self) -> dict[str, Any]:
         return {} if self._supervisor is None else self._supervisor.to_dict()
