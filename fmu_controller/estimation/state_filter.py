@@ -261,10 +261,15 @@ class StateFilter:
         return self._g()[0]
 
     @property
-    def variance(self) -> np.ndarray:
-        """The variances of :attr:`estimate`, shape (6,) (diag G P G', G its Jacobian)."""
+    def covariance(self) -> np.ndarray:
+        """The covariance of :attr:`estimate`, G P G' (G its Jacobian), shape (6, 6)."""
         _, G = self._g()
-        return np.einsum("ij,jk,ik->i", G, self.P, G)
+        return G @ self.P @ G.T
+
+    @property
+    def variance(self) -> np.ndarray:
+        """The variances of :attr:`estimate`, shape (6,)."""
+        return np.diag(self.covariance).copy()
 
     @property
     def effectiveness(self) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,120 @@
+"""The sequential tests' thresholds against their stated false-alarm rates, on seeded N(0, 1) residuals
+(``fmu_controller.estimation.sequential_test``), and the rudder detector's CUSUM at its boundaries."""
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from fmu_controller.estimation.rudder_detection import RudderStuckDetector
+from fmu_controller.estimation.sequential_test import (Cusum, cusum_false_alarm_rate, cusum_threshold,
+                                                       glr_false_alarm_rate, glr_threshold, siegmund_arl)
+
+T = 0.01
+
+
+def _alarms(z, h, shift, band=0.0):
+    """Alarms of the two-sided CUSUM over the residuals z, restarted after each alarm."""
+    n, c = 0, Cusum(h, shift)
+    for x in z:
+        if c.update(float(x), band):
+            n += 1
+            c = Cusum(h, shift)
+    return n
+
+
+@pytest.mark.parametrize("rate_per_hour, shift", [(720.0, 2.0), (360.0, 3.0)])
+def test_cusum_false_alarms_on_healthy_residuals_match_the_rate_its_threshold_was_set_from(rate_per_hour, shift):
+    z = np.random.default_rng(5).standard_normal(400_000)          # 4000 s of samples at T = 0.01 s
+    h = cusum_threshold(rate_per_hour, shift, T)
+    expected = rate_per_hour * len(z) * T / 3600.0
+    n = _alarms(z, h, shift)
+    # Siegmund's approximation is good to some 10-20 % at these run lengths; Poisson scatter adds 2 sigma
+    lo, hi = 0.75 * expected - 2 * math.sqrt(expected), 1.25 * expected + 2 * math.sqrt(expected)
+    assert lo <= n <= hi, (n, expected)
+
+
+def test_cusum_threshold_grows_as_the_rate_falls_and_a_shift_of_k_is_found_within_its_drift_time():
+    hs = [cusum_threshold(r, 5.0, T) for r in (100.0, 1.0, 0.01)]
+    assert hs[0] < hs[1] < hs[2]
+    h = hs[2]
+    # a shift of the full design size: increments of mean +k = 2.5 per sample cross h in about h / k samples
+    delay = siegmund_arl(2.5, h)
+    assert h / 2.5 <= delay <= h / 2.5 + 2.0
+
+
+def test_glr_threshold_is_the_normal_quantile_of_the_rate_per_independent_window():
+    c = glr_threshold(0.01, 2.0)
+    assert c == pytest.approx(-stats.norm.ppf(0.01 * 2.0 / 3600.0), rel=1e-9)
+    assert glr_false_alarm_rate(c, 2.0) == pytest.approx(0.01, rel=1e-9)
+
+
+@pytest.mark.parametrize("bad", [dict(rate=0.0, shift=1.0, sample_time=T), dict(rate=1.0, shift=0.0, sample_time=T),
+                                 dict(rate=1.0, shift=1.0, sample_time=-1.0)])
+def test_cusum_threshold_refuses_meaningless_input(bad):
+    with pytest.raises(ValueError):
+        cusum_threshold(**bad)
+
+
+def test_cusum_refuses_a_nan_residual():
+    with pytest.raises(ValueError, match="finite"):
+        Cusum(3.0, 2.0).update(float("nan"))
+
+
+# ------------------------------------------------------------------ the rudder detector's CUSUM
+SIGMA = math.radians(0.1)
+BIAS = math.radians(0.2)
+
+
+def _rudder_run(offset, n=1000, seed=3, rate=0.01):
+    """A rudder commanded to 0 whose measured angle is offset + the bias + N(0, SIGMA) noise: the sample
+    (from 0) at which the detector alarms, or None."""
+    det = RudderStuckDetector(noise_std=SIGMA, bias_bound=BIAS, shift=math.radians(0.5), false_alarm_rate=rate)
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        det.published(0.0)
+        if det.update(k * T, offset + BIAS + SIGMA * rng.standard_normal()):
+            return k
+    return None
+
+
+def test_rudder_offset_within_the_bias_band_is_never_declared_stuck():
+    # the residual's mean at the band's edge: increments of mean -k, no alarm in 10 s (ARL ~ 1e10 samples)
+    assert _rudder_run(0.0, n=1000) is None
+
+
+def test_rudder_offset_just_above_detectability_is_found_and_just_below_is_not():
+    # the design shift beyond the band (0.5 deg = 5 sigma): increments of mean +k, found within a few samples
+    k = _rudder_run(math.radians(0.5))
+    assert k is not None and k <= 10
+    # a quarter of it (1.25 sigma beyond the band): increments of mean -1.25 sigma, below detectability
+    assert _rudder_run(math.radians(0.125), n=1000) is None
+
+
+def test_rudder_false_alarms_on_fault_free_seeded_runs_are_within_the_stated_rate():
+    # 1800 alarms an hour stated (0.5 a second, so that a few hundred seconds show it): 30 seeded runs of 20 s
+    # of a healthy rudder whose bias sits at the band's edge (the worst case), the detector restarted after
+    # each alarm. At the edge one side of the CUSUM sees increments of mean -k, as both do in control without
+    # a bias, the other far less: about half the stated rate, and less again because Siegmund's approximation
+    # overstates the rate at a shift as large as the rudder's (5 std: 0.45x on pure noise at 1800 an hour;
+    # docs/estimation.md). The stated rate is an upper bound.
+    rate, alarms, seconds = 1800.0, 0, 0.0
+    for seed in range(30):
+        rng = np.random.default_rng(100 + seed)
+        det = RudderStuckDetector(noise_std=SIGMA, bias_bound=BIAS, shift=math.radians(0.5), false_alarm_rate=rate)
+        for k in range(2000):
+            det.published(0.0)
+            if det.update(k * T, BIAS + SIGMA * rng.standard_normal()):
+                alarms += 1
+                det = RudderStuckDetector(noise_std=SIGMA, bias_bound=BIAS, shift=math.radians(0.5),
+                                          false_alarm_rate=rate)
+        seconds += 2000 * T
+    stated = rate * seconds / 3600.0
+    assert 0.1 * stated <= alarms <= stated, (alarms, stated)
+
+
+def test_the_noise_free_rudder_detector_keeps_its_fixed_threshold():
+    det = RudderStuckDetector()
+    assert det.cusum is None
+    det.published(0.0)
+    assert not det.update(0.0, math.radians(0.2)) and det.statistic == 0.0

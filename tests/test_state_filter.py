@@ -1,0 +1,150 @@
+"""The controllers' state filter (``fmu_controller.estimation.state_filter``) against a truth simulated with
+the plant's own equations (``auv_model.model.state_derivative_in_current``, the relative-velocity model in nu over
+ground, where the filter integrates it in nu_r) and the plant's sensor channels (``fmu_plant.sensors``, the
+REMUS 100-class preset without its biases, so the measurement noise is what the filter assumes), and the thruster
+detector it feeds at the boundaries of detectability."""
+import math
+import tomllib
+from dataclasses import replace
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from auv_model import model
+from auv_model.integrate import rk4_step
+from auv_model.parameters import TABLE1
+from cosim.config.sensors import SENSORS_DIR
+from fmu_common.sensor_settings import CHANNELS, SensorSettings
+from fmu_controller.estimation.effectiveness import EffectivenessEstimator, EffectivenessEstimatorSettings
+from fmu_controller.estimation.state_filter import StateFilter
+from fmu_plant.sensors import Sensors, generators
+
+T = 0.01
+D_BAR = np.array([0.5, 0.3, 0.5])
+CURRENT = (0.2, math.radians(90.0))            # 0.2 m/s towards the east
+
+
+def preset(biases: bool = False) -> SensorSettings:
+    values = tomllib.loads((SENSORS_DIR / "remus100.toml").read_text())["parameters"]
+    s = SensorSettings(**values)
+    if not biases:
+        s = replace(s, heading_bias=0.0, yaw_rate_bias=0.0, yaw_rate_drift=0.0, dvl_bias=0.0, rudder_bias=0.0)
+    return s
+
+
+@lru_cache(maxsize=None)
+def truth_step():
+    """(state, applied Theta, d) -> state after T: the plant's equations in a current (two RK4 sub-steps),
+    evaluated on CasADi symbols once (the same functions as the plant's numpy path)."""
+    import casadi as ca
+    x, Th, d = ca.SX.sym("x", 6), ca.SX.sym("Th", 4), ca.SX.sym("d", 3)
+
+    def rhs(_t, s):
+        return model.state_derivative_in_current(s, Th, d, CURRENT[0], CURRENT[1], TABLE1)
+    y = rk4_step(rhs, 0.0, rk4_step(rhs, 0.0, x, T / 2), T / 2)
+    f = ca.Function("truth", [x, Th, d], [y])
+    return lambda s, th, dd: np.array(f(s, th, dd)).ravel()
+
+
+def commands(t: float) -> np.ndarray:
+    """Open-loop excitation: T1, T2 sines of +-20 N, T3 = 50 N, the rudder +-0.1 rad."""
+    return np.array([20.0 * math.sin(1.3 * t), -20.0 * math.sin(1.7 * t + 0.5), 50.0, 0.1 * math.sin(0.4 * t)])
+
+
+@lru_cache(maxsize=None)
+def simulate(seed: int, seconds: float, e2: float = 1.0, e2_time: float = 0.0, process_noise: bool = True):
+    """Truth, the filter's estimate and its covariance per sample; e_hat, var(e) per sample.
+
+    The truth steps t_k -> t_{k+1} with the command published at t_k (the filter's command_delay = 1) and
+    T2 times e2 from e2_time; its process noise is the filter's Q (a white force of std d_bar over a sample,
+    a random walk of d of d_bar per sqrt(s))."""
+    rng = np.random.default_rng(seed)
+    sensors = preset()
+    sens = Sensors(sensors, generators(seed, len(CHANNELS)))
+    f = StateFilter(sensors, TABLE1, T, 50.0, D_BAR, command_delay=1)
+    Minv = np.diag(model.M_inv(TABLE1))
+    state = np.array([0.0, 0.0, 0.0, 1.5, 0.0, 0.0])
+    d = np.zeros(3)
+    rudder = 0.0
+    rows = []
+    for k in range(int(round(seconds / T)) + 1):
+        t = k * T
+        true = dict(zip(("x", "y", "psi", "u", "v", "r"), state), delta_R=rudder)
+        sens.sample(t, true)
+        m = sens.measured()
+        z = {n: m[f"{n}_meas"] for n in ("x", "y", "psi", "u", "v", "r")}
+        valid = {c.name: m[f"{c.name}_valid"] for c in CHANNELS}
+        est = f.update(t, z, valid, rudder)
+        e_hat, e_var = f.effectiveness
+        rows.append((state.copy(), est, f.covariance, e_hat, e_var, t))
+        Theta = commands(t)
+        f.published(Theta)
+        applied = Theta.copy()
+        if t >= e2_time:
+            applied[1] *= e2
+        rudder = Theta[3]
+        state = truth_step()(state, applied, d)
+        if process_noise:
+            state[3:6] += T * Minv * D_BAR * rng.standard_normal(3)
+            d = d + D_BAR * math.sqrt(T) * rng.standard_normal(3)
+    return rows
+
+
+def nees(rows):
+    return np.array([float((x - e) @ np.linalg.solve(P, x - e)) for x, e, P, *_ in rows])
+
+
+def test_filter_is_consistent_its_nees_lies_within_the_chi_square_bounds():
+    # 6 seeded runs of 15 s: at each sample the NEES of the 6 estimated quantities averaged over the runs
+    # (Bar-Shalom, Li & Kirubarajan 2001, sec. 5.4) is chi-square(6 N) / N for a consistent filter
+    N, skip = 6, 200                                  # the first 2 s: the current and d are still being learnt
+    runs = [nees(simulate(seed, 15.0))[skip:] for seed in range(1, N + 1)]
+    avg = np.mean(runs, axis=0)
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 6 * N) / N
+    inside = np.mean((avg >= lo) & (avg <= hi))
+    # measured: the average NEES 4.4 (6 expected), inside the bounds at 79 % of the samples: the filter is
+    # conservative along the track (x's normalised error 0.3; docs/estimation.md), never overconfident
+    assert lo <= float(np.mean(avg)) <= hi
+    assert inside >= 0.75, (inside, float(np.mean(avg)), lo, hi)
+    assert np.mean(avg > hi) <= 0.05
+
+
+def test_filter_estimate_beats_the_raw_measurements_where_the_sensor_holds_or_lags():
+    rows = simulate(1, 15.0)[200:]
+    truth = np.array([r[0] for r in rows])
+    est = np.array([r[1] for r in rows])
+    err = np.sqrt(np.mean((truth - est) ** 2, axis=0))
+    s = preset()
+    # position: a fix of 0.5 m once a second, 0.2 s late; velocity: a 5 Hz DVL of 5 mm/s, 50 ms late
+    assert err[0] < s.position_noise and err[1] < s.position_noise
+    assert err[3] < s.dvl_noise and err[4] < s.dvl_noise
+
+
+def test_no_false_thruster_alarm_healthy_and_a_halved_T2_found_above_detectability_not_below():
+    def detect(e2):
+        rows = simulate(2, 12.0, e2=e2, e2_time=2.0)
+        est = EffectivenessEstimator(EffectivenessEstimatorSettings(noise_aware=True, command_delay=1), TABLE1, 50.0)
+        for k, (_, e, _, e_hat, e_var, t) in enumerate(rows):
+            est.update(t, e[3:6], commands(t - T)[3] if k else 0.0, False, (e_hat, e_var))
+            est.published(commands(t))
+        return est
+    healthy = detect(1.0)
+    assert not healthy.detected.any()
+    halved = detect(0.5)                 # well beyond the 0.8 threshold and the GLR's significance
+    assert halved.detected[1] and not halved.detected[0]
+    assert halved.detection_time[1] - 2.0 <= 3.0
+    assert abs(halved.reported[1] - 0.5) <= 0.1
+    mild = detect(0.9)                   # above 0.8: below the detector's magnitude threshold
+    assert not mild.detected.any()
+
+
+def test_ideal_sensors_are_flagged_for_the_bypass_and_bad_measurements_refused():
+    assert StateFilter(SensorSettings()).ideal
+    f = StateFilter(preset(), TABLE1, T, 50.0)
+    assert not f.ideal
+    with pytest.raises(ValueError, match="not finite"):
+        f.update(0.0, dict(x=0.0, y=0.0, psi=float("nan"), u=0.0, v=0.0, r=0.0), {}, 0.0)
+    with pytest.raises(ValueError, match="d_bar"):
+        StateFilter(preset(), d_bar=(1.0, -1.0, 0.0))
