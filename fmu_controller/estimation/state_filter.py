@@ -106,7 +106,7 @@ class StateFilter:
 
     def __init__(self, sensors: SensorSettings, params: AUVParameters = TABLE1, sample_time: float = 0.01,
                  T_m: float = 0.0, d_bar=(0.5, 0.3, 0.5), command_delay: int = 2, substeps: int = 2,
-                 effectiveness_rate: float = 0.01, effectiveness_std0: float = 0.02):
+                 effectiveness_rate: float = 0.03, effectiveness_std0: float = 0.02):
         if not sample_time > 0 or substeps < 1:
             raise ValueError(f"need sample_time > 0 and substeps >= 1, got {sample_time}, {substeps}")
         d_bar = np.asarray(d_bar, dtype=float)

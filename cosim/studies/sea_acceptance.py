@@ -1,0 +1,81 @@
+"""Issue 22's figures at sea from sweep results: false alarms over the fault-free time, rudder detection within
+0.5 s, FTMPC's heading RMS after the fault against its noise-free value and the baselines.
+
+    python -m cosim.studies.sea_acceptance --noisy results/monte_carlo --ideal results/monte_carlo_ideal \
+        [--fault-free results/false_alarms] [--heading-std-deg 0.1]
+
+* **False alarms**: runs with ``false_alarm`` (any alarm at or before its fault, or of a fault that is not
+  there; ``cosim.studies.alarms``) in the noisy campaign and the fault-free one, and the fault-free time they
+  cover: each run's fault-free twin (as long as the run) plus, for a run without fault, the run itself.
+* **Rudder detection**: the fraction of the noisy campaign's runs whose ``detection_delay_s`` is at most 0.5 s.
+* **Heading RMS after the fault** (``heading_error_rms_deg``, the true heading): per controller and current,
+  the median and p95 over the seeds and faults; FTMPC's bound is 1.5 x its noise-free value (the same cells
+  with ideal sensors, median over the cells) + the heading sensor's std (``--heading-std-deg``; the preset's
+  white noise 0.1 deg, or its total accuracy sqrt(0.1^2 + 0.5^2) = 0.51 deg with the bias).
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+__all__ = ["main", "false_alarm_hours", "rms_table"]
+
+
+def false_alarm_hours(df) -> tuple[int, float]:
+    """(runs with a false alarm, fault-free hours) of one sweep table."""
+    ok = df[df["ok"].astype(bool)]
+    alarms = int(ok["m.false_alarm"].fillna(False).astype(bool).sum())
+    # a run with a fault has a fault-free twin as long as itself; a run without one is its own twin
+    return alarms, float(ok["stop_time"].astype(float).sum()) / 3600.0
+
+
+def rms_table(df):
+    """median and p95 of the heading RMS after the fault per controller and current."""
+    ok = df[df["ok"].astype(bool)]
+    g = ok.groupby(["controller", "current_speed"])["m.heading_error_rms_deg"]
+    return g.median().rename("median").to_frame().join(g.quantile(0.95).rename("p95")).join(g.size().rename("runs"))
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    from cosim.studies.sweep.store import load_results
+
+    ap = argparse.ArgumentParser(prog="python -m cosim.studies.sea_acceptance", description=__doc__.split("\n")[0])
+    ap.add_argument("--noisy", type=Path, required=True, help="the Monte Carlo campaign's result folder")
+    ap.add_argument("--ideal", type=Path, required=True, help="the same cells with ideal sensors")
+    ap.add_argument("--fault-free", type=Path, default=None, help="a campaign of fault-free runs")
+    ap.add_argument("--heading-std-deg", type=float, default=0.1)
+    a = ap.parse_args(argv)
+    noisy, ideal = load_results(a.noisy), load_results(a.ideal)
+    alarms, hours = false_alarm_hours(noisy)
+    print(f"noisy campaign: {len(noisy)} runs, {alarms} with a false alarm, {hours:.2f} h fault-free (twins)")
+    if a.fault_free is not None:
+        ff = load_results(a.fault_free)
+        fa, fh = false_alarm_hours(ff)
+        print(f"fault-free campaign: {len(ff)} runs, {fa} with a false alarm, {fh:.2f} h")
+        alarms, hours = alarms + fa, hours + fh
+    print(f"false alarms: {alarms} runs in {hours:.2f} simulated fault-free hours")
+    ok = noisy[noisy["ok"].astype(bool)]
+    d = ok["m.detection_delay_s"].astype(float)
+    print(f"rudder detected within 0.5 s: {int((d <= 0.5).sum())} of {len(ok)} runs ({np.mean(d <= 0.5):.1%}); "
+          f"delay median {np.nanmedian(d):.3g} s, max {np.nanmax(d):.3g} s, never {int(d.isna().sum())}")
+    t_noisy, t_ideal = rms_table(noisy), rms_table(ideal)
+    print("heading RMS after the fault [deg] (true heading): noisy median / p95 (runs) | ideal median")
+    for (ctl, cur), row in t_noisy.iterrows():
+        ref = t_ideal["median"].get((ctl, cur), float("nan"))
+        print(f"  {ctl:8s} current {cur:.1f}: {row['median']:.3f} / {row['p95']:.3f} ({int(row['runs'])}) | {ref:.3f}")
+    for cur in sorted(set(t_noisy.index.get_level_values(1))):
+        f = t_noisy.loc[("ftmpc", cur)]
+        bound = 1.5 * t_ideal["median"].get(("ftmpc", cur), float("nan")) + a.heading_std_deg
+        others = t_noisy.xs(cur, level=1).drop(index="ftmpc", errors="ignore")
+        best_med, best_p95 = others["median"].min(), others["p95"].min()
+        print(f"current {cur:.1f}: FTMPC median {f['median']:.3f} <= bound {bound:.3f}: {f['median'] <= bound}; "
+              f"no worse than every baseline: median {f['median'] <= best_med} ({best_med:.3f}), "
+              f"p95 {f['p95'] <= best_p95} ({best_p95:.3f})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
