@@ -1,0 +1,52 @@
+"""The ROC's per-run data (``cosim.studies.detector_roc``) on hand-made traces: a statistic crossing known
+thresholds at known times, in the run and its twin."""
+import numpy as np
+import pandas as pd
+
+from cosim.config.fault import Fault, FaultTimeline
+from cosim.studies.detector_roc import GRIDS, roc, run_statistics
+
+STEP = 0.01
+
+
+def _trace(cusum, glr1=None):
+    t = np.arange(len(cusum)) * STEP
+    return pd.DataFrame({"time": t, "controller.rudder_cusum": cusum,
+                         "controller.T1_glr": np.zeros(len(t)) if glr1 is None else glr1,
+                         "controller.T2_glr": np.zeros(len(t))})
+
+
+def test_rudder_delays_and_false_alarms_per_threshold():
+    n = 301                                               # 3 s
+    run = np.zeros(n)
+    run[101:] = 4.0                                       # 0.01 s after the fault at 1.0 s: 4
+    run[150:] = 40.0                                      # at 1.5 s: 40
+    twin = np.zeros(n)
+    twin[200] = 2.2                                       # one excursion to 2.2 in the fault-free twin
+    faults = FaultTimeline([Fault(time=1.0, rudder_stuck_angle=0.1)])
+    s = run_statistics(_trace(run), _trace(twin), faults, STEP)["rudder"]
+    grid = GRIDS["rudder"]
+    for h, alarm, delay in zip(grid, s["fault_free_alarm"], s["delay"]):
+        assert alarm == int(h < 2.2)
+        expected = 0.01 if h < 4.0 else 0.5 if h < 40.0 else None
+        assert (delay is None) if expected is None else abs(delay - expected) < 1e-9, (h, delay)
+    assert s["fault_free_s"] == 3.0                       # the twin; the run before its fault is the twin's too
+    # the thrusters are healthy all run: the run itself is fault-free data for them, beside the twin
+    glr = run_statistics(_trace(run, glr1=np.where(np.arange(n) == 250, -5.0, 0.0)), _trace(twin), faults, STEP)
+    assert glr["T1"]["fault_free_s"] == 6.0 and glr["T1"]["delay"] is None
+    assert [a for c, a in zip(GRIDS["T1"], glr["T1"]["fault_free_alarm"]) if c < 5.0] == [1] * sum(
+        c < 5.0 for c in GRIDS["T1"])
+
+
+def test_roc_counts_alarms_over_hours_and_takes_quantiles_of_the_delays():
+    faults = FaultTimeline([Fault(time=1.0, rudder_stuck_angle=0.1)])
+    records = []
+    for jump_at in (101, 111, 121, 131):                  # delays 0.01, 0.11, 0.21, 0.31 s for h < 50
+        run = np.zeros(301)
+        run[jump_at:] = 50.0
+        records.append({"detector_statistics": run_statistics(_trace(run), _trace(np.zeros(301)), faults, STEP)})
+    r = roc(records, "rudder")
+    assert r["hours"] == 4 * 3.0 / 3600 and all(a == 0 for a in r["false_alarms"])
+    i = r["threshold"].index(10.0)
+    assert abs(r["delay_median_s"][i] - 0.16) < 1e-9 and abs(r["delay_p95_s"][i] - 0.31) < 1e-9
+    assert r["detected_fraction"][r["threshold"].index(60.0)] == 0.0
