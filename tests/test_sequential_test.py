@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
-from fmu_controller.estimation.sequential_test import (Cusum, cusum_false_alarm_rate, cusum_threshold,
+from fmu_controller.estimation.sequential_test import (Cusum, cusum_threshold,
                                                        glr_false_alarm_rate, glr_threshold, siegmund_arl)
 
 T = 0.01

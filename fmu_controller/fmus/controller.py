@@ -6,13 +6,23 @@ inputs      x, y [m], psi [rad], u, v [m/s], r [rad/s], delta_R_meas [rad], psi_
             fault_rudder_stuck_at_current (Boolean): the rudder froze at its measured angle
             delta_R_meas of the sample at which this becomes true;
             fault_T1_effectiveness, fault_T2_effectiveness [1] in [0, 1], default 1
-            (applied T_i = effectiveness * command; 0 = dead thruster)
+            (applied T_i = effectiveness * command; 0 = dead thruster);
+            heading_valid, yaw_rate_valid, dvl_valid, position_valid, rudder_valid (Boolean, default
+            true): each sensor channel's valid flag (the plant's <channel>_valid)
 outputs     T1, T2, T3 [N], delta_R_cmd [rad]; solve_time [s], cost [1], status (Integer, 0 = solved),
-            fault_detected (Boolean), fault_angle_est [rad], T1_effectiveness_est, T2_effectiveness_est [1]
+            fault_detected (Boolean), fault_angle_est [rad], T1_effectiveness_est, T2_effectiveness_est [1];
+            x_est, y_est, psi_est, u_est, v_est, r_est (what the laws used: the state filter's estimate, the
+            measurements with ideal sensors), <signal>_var, <signal>_innov (the filter's variances and
+            normalised innovations), rudder_cusum, T1_glr, T2_glr (the detectors' test statistics)
 parameters  Tm [N], horizon, sample_time [s], fault_tolerant, fault_info ("detect" | "oracle"),
             weights, disturbance bound d_bar_*, detection threshold and persistence,
             delay_compensation, and the prediction model's AUV parameters under the plant's names
-            (m, I_z, ..., N_uud: set them to the plant's when the plant runs another parameter set)
+            (m, I_z, ..., N_uud: set them to the plant's when the plant runs another parameter set);
+            the plant's sensor settings under its names (heading_noise, ..., position_latency: the state
+            filter and the noise-aware detectors are tuned from them; all 0, the default, bypasses the
+            filter, so the laws read the measurements exactly as before), the detectors' false-alarm rate
+            and thresholds (detect_false_alarm_rate, detect_cusum_threshold, detect_rudder_shift,
+            detect_glr_threshold; docs/estimation.md)
 
 Swapping FTMPC.fmu for BFTC.fmu in a system needs no other change.
 
