@@ -148,3 +148,24 @@ def test_ideal_sensors_are_flagged_for_the_bypass_and_bad_measurements_refused()
         f.update(0.0, dict(x=0.0, y=0.0, psi=float("nan"), u=0.0, v=0.0, r=0.0), {}, 0.0)
     with pytest.raises(ValueError, match="d_bar"):
         StateFilter(preset(), d_bar=(1.0, -1.0, 0.0))
+
+
+@pytest.mark.usefixtures("plant_fmu")
+def test_the_controller_fmu_runs_its_filter_on_the_preset_and_reports_estimate_variance_innovation(fmus):
+    from cosim.config.case import load_case
+    from cosim.config.fault import FaultTimeline
+    from cosim.engine.loop import run_system
+    from cosim.engine.system import build_system
+
+    case = load_case("case1_sea")
+    assert all(case.fmus["controller"]["parameters"][k] == v for k, v in
+               tomllib.loads((SENSORS_DIR / "remus100.toml").read_text())["parameters"].items())
+    df = run_system(build_system(replace(case, stop_time=1.5, faults=FaultTimeline(), scenario=None), "ftmpc"))
+    est, meas, true = (df[f"{k}.x{s}"].to_numpy() for k, s in (("controller", "_est"), ("plant", "_meas"),
+                                                              ("plant", "")))
+    assert not np.array_equal(est, meas)                          # the estimate, not the held USBL fix
+    assert np.max(np.abs(est[10:] - true[10:])) < 2.0             # within 4 sigma of a fix
+    assert np.all(df["controller.psi_var"].to_numpy()[2:] > 0)
+    assert np.all(np.isfinite(df[[f"controller.{s}_innov" for s in ("x", "y", "psi", "u", "v", "r")]].to_numpy()))
+    assert np.max(np.abs(df["controller.psi_est"] - df["plant.psi"])) < math.radians(1.0)
+    assert not df["controller.fault_detected"].any()               # no fault, no alarm
