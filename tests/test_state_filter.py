@@ -104,8 +104,9 @@ def test_filter_is_consistent_its_nees_lies_within_the_chi_square_bounds():
     avg = np.mean(runs, axis=0)
     lo, hi = stats.chi2.ppf([0.025, 0.975], 6 * N) / N
     inside = np.mean((avg >= lo) & (avg <= hi))
-    # measured: the average NEES 4.4 (6 expected), inside the bounds at 79 % of the samples: the filter is
-    # conservative along the track (x's normalised error 0.3; docs/estimation.md), never overconfident
+    # measured: the average NEES 4.4 (6 expected), inside the bounds at 79 % of the samples, above them at
+    # under 5 %: consistent to conservative (the position's error is the average of a dozen fixes, so it
+    # scatters from seed to seed; docs/estimation.md)
     assert lo <= float(np.mean(avg)) <= hi
     assert inside >= 0.75, (inside, float(np.mean(avg)), lo, hi)
     assert np.mean(avg > hi) <= 0.05
