@@ -124,20 +124,26 @@ def _plot(rocs: dict[str, dict[str, Any]], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(rocs), figsize=(4.2 * len(rocs), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(rocs), figsize=(4.8 * len(rocs), 3.8), squeeze=False)
     for ax, (name, r) in zip(axes[0], rocs.items()):
         fa = np.asarray(r["false_alarms_per_hour"] or [np.nan] * len(r["threshold"]), dtype=float)
         floor = 0.5 / r["hours"] if r["hours"] else 1e-3          # zero alarms drawn at half a count
         fa_plot = np.where(fa > 0, fa, floor)
-        for key, style, label in (("delay_median_s", "o-", "median"), ("delay_p95_s", "s--", "p95")):
+        for key, style, label in (("delay_median_s", "o-", "delay median"), ("delay_p95_s", "s--", "delay p95")):
             d = np.asarray([np.nan if v is None else v for v in r[key]], dtype=float)
             ax.plot(fa_plot, np.where(np.isfinite(d), d, np.nan), style, ms=3, label=label)
         ax.set_xscale("log")
-        ax.set_xlabel(f"false alarms per hour ({r['hours']:.2f} h fault-free; 0 drawn at {floor:.2g})")
-        ax.set_ylabel("detection delay [s]")
-        ax.set_title(f"{name}: {r['runs_with_fault']} runs with the fault")
+        ax.set_xlabel(f"false alarms per hour (0 drawn at {floor:.2g})")
+        ax.set_ylabel("detection delay [s] (never: not drawn)")
+        ax.set_title(f"{name}: {r['hours']:.2f} h fault-free, {r['runs_with_fault']} runs with the fault", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        det = np.asarray([np.nan if v is None else v for v in r["detected_fraction"]], dtype=float)
+        ax2 = ax.twinx()
+        ax2.plot(fa_plot, det, "k:", lw=1, label="fraction detected")
+        ax2.set_ylim(0, 1.05)
+        ax2.set_ylabel("fraction of faulty runs detected")
+        lines = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
+        ax.legend(lines, [ln.get_label() for ln in lines], fontsize=7, loc="center right")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
