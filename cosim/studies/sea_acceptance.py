@@ -70,10 +70,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         f = t_noisy.loc[("ftmpc", cur)]
         bound = 1.5 * t_ideal["median"].get(("ftmpc", cur), float("nan")) + a.heading_std_deg
         others = t_noisy.xs(cur, level=1).drop(index="ftmpc", errors="ignore")
-        best_med, best_p95 = others["median"].min(), others["p95"].min()
-        print(f"current {cur:.1f}: FTMPC median {f['median']:.3f} <= bound {bound:.3f}: {f['median'] <= bound}; "
-              f"no worse than every baseline: median {f['median'] <= best_med} ({best_med:.3f}), "
-              f"p95 {f['p95'] <= best_p95} ({best_p95:.3f})")
+        line = f"current {cur:.1f}: FTMPC median {f['median']:.3f} <= bound {bound:.3f}: {f['median'] <= bound}; "
+        if others.empty:
+            line += "no baseline in this campaign"
+        else:
+            best_med, best_p95 = others["median"].min(), others["p95"].min()
+            line += (f"no worse than every baseline: median {f['median'] <= best_med} ({best_med:.3f}), "
+                     f"p95 {f['p95'] <= best_p95} ({best_p95:.3f})")
+        print(line)
     return 0
 
 
