@@ -77,11 +77,12 @@ class Supervisor:
                                            valid or {}, meas.delta_R_meas)
             meas = replace(meas, **dict(zip(("x", "y", "psi", "u", "v", "r"), map(float, est))))
             external = self.state_filter.effectiveness
+        extra = {} if external is None else {"external": external}      # the noise-free call as it was
         if self.fault_info == "oracle":
             known = self._oracle(meas, oracle)
-            self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, known.rudder_stuck, external)
+            self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, known.rudder_stuck, **extra)
         else:
-            e = self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, detected, external)
+            e = self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, detected, **extra)
             known = FaultInfo(detected, self.detector.alpha_est if detected else 0.0, float(e[0]), float(e[1]))
         cmd = self.law.step(meas, psi_ref, known if self.fault_tolerant else FaultInfo())
         self.detector.published(cmd.delta_R_cmd)
