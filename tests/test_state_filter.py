@@ -170,3 +170,32 @@ def test_the_controller_fmu_runs_its_filter_on_the_preset_and_reports_estimate_v
     assert np.all(np.isfinite(df[[f"controller.{s}_innov" for s in ("x", "y", "psi", "u", "v", "r")]].to_numpy()))
     assert np.max(np.abs(df["controller.psi_est"] - df["plant.psi"])) < math.radians(1.0)
     assert not df["controller.fault_detected"].any()               # no fault, no alarm
+
+
+def test_supervisor_state_with_a_filter_round_trips_through_json():
+    """The FMU state (``Supervisor.to_dict``) holds the filter and the noise-aware detectors: after a restore
+    the same measurements give the same commands, bit for bit."""
+    import json
+
+    from fmu_controller.estimation.rudder_detection import RudderStuckDetector
+    from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
+    from fmu_controller.signals import Measurement
+    from fmu_controller.supervisor import Supervisor
+
+    def make():
+        s = preset(biases=True)
+        return Supervisor(TubeMPC(MPCSettings(horizon=10, Tm=50.0)), "detect", True,
+                          RudderStuckDetector(noise_std=s.rudder_noise, bias_bound=s.rudder_bias),
+                          state_filter=StateFilter(s, TABLE1, T, 50.0, D_BAR))
+
+    rows = simulate(3, 1.0)
+    a = make()
+    meas = [Measurement(t, *(x + 0.001 * np.sin(7 * t)), 0.0) for x, _, _, _, _, t in rows]
+    for m in meas[:50]:
+        a.sample(m, 0.0)
+    saved = json.loads(json.dumps(a.to_dict()))
+    first = [a.sample(m, 0.0)[0] for m in meas[50:70]]
+    b = make()
+    b.load(saved)
+    again = [b.sample(m, 0.0)[0] for m in meas[50:70]]
+    assert first == again
