@@ -141,3 +141,24 @@ def test_a_thruster_at_its_limit_counts_as_excited_for_exactly_limit_grace_sampl
 def test_limit_grace_must_not_be_negative():
     with pytest.raises(ValueError, match="limit_grace"):
         EffectivenessEstimatorSettings(limit_grace=-1)
+
+
+def test_a_restored_state_keeps_the_count_of_samples_at_the_limit():
+    """Saved 10 samples into T1's time at its limit and restored into a fresh estimator, the grace
+    ends on the same sample in both (the count is part of the FMU state)."""
+    commands = [20.0 * (-1) ** k for k in range(100)] + [50.0] * 60
+    nu = np.array([1.5, 0.0, 0.0])
+    a = EffectivenessEstimator(T_m=T_M)
+    b = None
+    seen = {"a": [], "b": []}
+    for k, T1 in enumerate(commands):
+        if k == 112:
+            b = EffectivenessEstimator(T_m=T_M)
+            b.load(a.to_dict())
+        for name, est in (("a", a), ("b", b)):
+            if est is None:
+                continue
+            est.update(k * 0.01, nu, 0.0)
+            seen[name].append(bool(est.observable[0]))
+            est.published([T1, 0.0, T_M, 0.0])
+    assert seen["b"] == seen["a"][112:] and True in seen["b"] and False in seen["b"]

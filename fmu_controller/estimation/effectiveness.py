@@ -326,7 +326,7 @@ class EffectivenessEstimator(ResidualEstimator):
         return {"theta": self.theta.tolist(), "P": self.P.tolist(), "mean": self.mean.tolist(),
                 "var": self.var.tolist(), "below": self.below.tolist(), "detected": self.detected.tolist(),
                 "detection_time": self.detection_time.tolist(), "reported": self.reported.tolist(),
-                "observable": self.observable.tolist(), "z": self.z.tolist(),
+                "observable": self.observable.tolist(), "at_limit": list(self.at_limit), "z": self.z.tolist(),
                 "nu_prev": None if self.nu_prev is None else self.nu_prev.tolist(),
                 "commands": self.commands.to_dict()}
 
@@ -338,6 +338,7 @@ class EffectivenessEstimator(ResidualEstimator):
         self.detection_time = np.array(d["detection_time"], dtype=float)
         self.reported = np.array(d["reported"], dtype=float)
         self.observable = np.array(d["observable"], dtype=bool)
+        self.at_limit = [int(n) for n in d.get("at_limit", [0, 0])]
         self.z = np.array(d.get("z", [0.0, 0.0]), dtype=float)
         self.nu_prev = None if d["nu_prev"] is None else np.array(d["nu_prev"], dtype=float)
         self.commands.load(d["commands"])
