@@ -232,3 +232,25 @@ def test_a_sample_that_recomputes_the_target_leaves_a_due_relinearisation_to_the
         assert per_sample[jump] == "target" and per_sample[jump + 1] == "lin"
     else:
         assert per_sample[jump] == "lin" and per_sample[jump + 1] == ""
+
+
+def test_a_relinearisation_is_deferred_once_at_most_when_every_sample_recomputes_the_target():
+    """u ramps 0.1 m/s a sample (the target due at every sample, as under a noisy d_hat): the
+    re-linearisation waits one sample, never two in a row."""
+    from fmu_controller.signals import Measurement
+    law = TubeMPC(MPCSettings(horizon=10, Tm=50.0))
+    linearised = []
+    original = law._linearise
+
+    def record(*args, **kwargs):
+        linearised.append(True)
+        return original(*args, **kwargs)
+    law._linearise = record
+    per_sample = []
+    for k in range(12):
+        linearised.clear()
+        law.step(Measurement(0.01 * k, 0.0, 0.0, 0.0, 1.0 + 0.1 * k, 0.0, 0.0, 0.0), 0.0, FaultInfo())
+        per_sample.append(bool(linearised))
+    assert per_sample[0]                                           # the first linearisation is not deferred
+    assert not any(not a and not b for a, b in zip(per_sample[1:], per_sample[2:]))
+    assert per_sample.count(True) >= 6

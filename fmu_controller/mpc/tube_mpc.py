@@ -149,6 +149,7 @@ class TubeMPC:
         self.target = Target()
         self._target_key: tuple | None = None     # (mode name, u, d_Y, d_N) of the last target
         self._fault_key: tuple | None = None      # what was known of the actuators at the last sample
+        self._relin_deferred = False              # the last sample left its due re-linearisation to this one
 
     def tube_disturbance_bound(self) -> np.ndarray:
         """Per-channel bound of the disturbance the tube contains [N, N, N m].
@@ -312,12 +313,15 @@ class TubeMPC:
             retargeted = previous is not None and self._target_key is not previous
         k.prep()
         # A and B re-used while (u, v, r) of z_pred stay within relin_tol of the last linearisation; a sample
-        # that has just recomputed the target leaves a due re-linearisation to the next (the two would double
-        # the sample's time: they are the slowest things a sample does)
+        # that has just recomputed the target leaves a due re-linearisation to the next, once (the two would
+        # double the sample's time: they are the slowest things a sample does)
         key, tol = mode.lin_key, s.relin_tol
         v_pred, r_pred = float(k.aux[1]), float(k.aux[2])
-        if key is None or not (retargeted or (abs(u - key[0]) <= tol[0] and abs(v_pred - key[1]) <= tol[1]
-                                              and abs(r_pred - key[2]) <= tol[2])):
+        due = key is None or not (abs(u - key[0]) <= tol[0] and abs(v_pred - key[1]) <= tol[1]
+                                  and abs(r_pred - key[2]) <= tol[2])
+        defer = due and key is not None and retargeted and not self._relin_deferred
+        self._relin_deferred = defer
+        if due and not defer:
             self._linearise(mode, (u, v_pred, r_pred))
             k.prep()
         status, cost, ok = STATUS_SOLVED, 0.0, False
@@ -466,7 +470,8 @@ class TubeMPC:
                 "target": None if self.target.y is None else {
                     "y": self.target.y.tolist(), "exists": self.target.exists, "reason": self.target.reason,
                     "robust": self.target.robust},
-                "target_key": None if self._target_key is None else list(self._target_key)}
+                "target_key": None if self._target_key is None else list(self._target_key),
+                "relin_deferred": self._relin_deferred}
 
     def load(self, d: dict) -> None:
         self.last_Theta = np.array(d["last_Theta"])
@@ -483,6 +488,7 @@ class TubeMPC:
         t = d.get("target")
         self.target = Target() if t is None else Target(np.array(t["y"]), t["exists"], t["reason"], t["robust"])
         self._target_key = None if d.get("target_key") is None else tuple(d["target_key"])
+        self._relin_deferred = bool(d.get("relin_deferred", False))
         for k, v in self.modes.items():
             if k not in d["plans"]:
                 continue
