@@ -206,51 +206,45 @@ def test_through_the_fmus_constant_yaw_moment_and_stuck_rudder(fault_info):
     assert abs(df["T2_effectiveness_est"].iloc[-1] - 0.5) <= 0.05
 
 
+def _samples(law, speeds):
+    """Step ``law`` at rest in heading with surge speeds ``speeds`` (one a sample); per sample, whether it
+    recomputed the steady-state target and whether it re-linearised."""
+    from fmu_controller.signals import Measurement
+    linearised = []
+    original = law._linearise
+
+    def record(*args, **kwargs):
+        linearised.append(True)
+        return original(*args, **kwargs)
+    law._linearise = record
+    out = []
+    for k, u in enumerate(speeds):
+        linearised.clear()
+        key = law._target_key
+        law.step(Measurement(0.01 * k, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0), 0.0, FaultInfo())
+        out.append((key is not None and law._target_key is not key, bool(linearised)))
+    return out
+
+
 @pytest.mark.parametrize("estimation", [True, False])
 def test_a_sample_that_recomputes_the_target_leaves_a_due_relinearisation_to_the_next(estimation):
     """u jumps by 0.1 m/s (beyond TARGET_U_TOL and relin_tol's 0.05): with the offset-free law that
     sample recomputes the target and the next re-linearises; the paper's law (no target per sample)
     re-linearises at once."""
-    from fmu_controller.signals import Measurement
     law = TubeMPC(MPCSettings(horizon=10, Tm=50.0, disturbance_estimation=estimation))
-    linearised = []
-    original = law._linearise
-
-    def record(*args, **kwargs):
-        linearised.append(True)
-        return original(*args, **kwargs)
-    law._linearise = record
-    per_sample = []
-    for k, u in enumerate([1.5] * 5 + [1.6] * 3):
-        linearised.clear()
-        key = law._target_key
-        law.step(Measurement(0.01 * k, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0), 0.0, FaultInfo())
-        per_sample.append(("target" if key is not None and law._target_key is not key else "")
-                          + ("lin" if linearised else ""))
+    per_sample = _samples(law, [1.5] * 5 + [1.6] * 3)
     jump = 5
     if estimation:
-        assert per_sample[jump] == "target" and per_sample[jump + 1] == "lin"
+        assert per_sample[jump] == (True, False) and per_sample[jump + 1] == (False, True)
     else:
-        assert per_sample[jump] == "lin" and per_sample[jump + 1] == ""
+        assert per_sample[jump] == (False, True) and per_sample[jump + 1] == (False, False)
 
 
 def test_a_relinearisation_is_deferred_once_at_most_when_every_sample_recomputes_the_target():
     """u ramps 0.1 m/s a sample (the target due at every sample, as under a noisy d_hat): the
     re-linearisation waits one sample, never two in a row."""
-    from fmu_controller.signals import Measurement
-    law = TubeMPC(MPCSettings(horizon=10, Tm=50.0))
-    linearised = []
-    original = law._linearise
-
-    def record(*args, **kwargs):
-        linearised.append(True)
-        return original(*args, **kwargs)
-    law._linearise = record
-    per_sample = []
-    for k in range(12):
-        linearised.clear()
-        law.step(Measurement(0.01 * k, 0.0, 0.0, 0.0, 1.0 + 0.1 * k, 0.0, 0.0, 0.0), 0.0, FaultInfo())
-        per_sample.append(bool(linearised))
-    assert per_sample[0]                                           # the first linearisation is not deferred
-    assert not any(not a and not b for a, b in zip(per_sample[1:], per_sample[2:]))
-    assert per_sample.count(True) >= 6
+    linearised = [lin for _, lin in _samples(TubeMPC(MPCSettings(horizon=10, Tm=50.0)),
+                                             [1.0 + 0.1 * k for k in range(12)])]
+    assert linearised[0]                                           # the first linearisation is not deferred
+    assert not any(not a and not b for a, b in zip(linearised[1:], linearised[2:]))
+    assert linearised.count(True) >= 6
