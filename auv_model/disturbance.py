@@ -28,10 +28,17 @@ class SinusoidalDisturbance:
 
     def __call__(self, t):
         """d_sin(t), shape (3,); for a CasADi symbol t, the 3x1 expression of the same sums."""
-        if type(t).__module__.startswith("casadi"):
+        if _symbolic(t, *self.amp, *self.omega, *self.phase):
             import casadi as ca
-            return ca.vertcat(*(a * ca.sin(w * t + ph) for a, w, ph in zip(self.amp, self.omega, self.phase)))
-        return np.asarray(self.amp) * np.sin(np.asarray(self.omega) * t + np.asarray(self.phase))
+            return ca.vertcat(*self.amp) * ca.sin(self.angle(t))
+        return np.asarray(self.amp) * np.sin(self.angle(t))
+
+    def angle(self, t):
+        """omega_i t + phase_i, the argument of each channel's sine, shape (3,) (3x1 for CasADi symbols)."""
+        if _symbolic(t, *self.amp, *self.omega, *self.phase):
+            import casadi as ca
+            return ca.vertcat(*(w * t + ph for w, ph in zip(self.omega, self.phase)))
+        return np.asarray(self.omega) * t + np.asarray(self.phase)
 
     def bound(self) -> np.ndarray:
         """Per-channel bound |d_i| <= amp_i."""
@@ -42,6 +49,10 @@ class SinusoidalDisturbance:
         return {f"dist_{ch}_{what}": float(v) for what, values in (("amp", self.amp), ("omega", self.omega),
                                                                   ("phase", self.phase))
                 for ch, v in zip("XYN", values)}
+
+
+def _symbolic(*values) -> bool:
+    return any(type(v).__module__.startswith("casadi") for v in values)
 
 
 EQ38 = SinusoidalDisturbance((0.5, 0.3, 0.5), (0.25 * math.pi, 0.2 * math.pi, 0.5 * math.pi), (0.0, math.pi / 2, 0.0))

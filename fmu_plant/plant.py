@@ -104,20 +104,21 @@ def parametric_step():
     P = ca.SX.sym("P", len(names))
     k = len(names) - len(PARAMETRIC_DISTURBANCE)
     params = AUVParameters.symbolic([P[i] for i in range(k)])
-    amp, omega, phase = (ca.vertcat(*(P[k + 3 * c + q] for c in range(3))) for q in range(3))
+    disturbance = SinusoidalDisturbance(*(tuple(P[k + 3 * c + q] for c in range(3)) for q in range(3)))
     Theta_cmd, fault, Theta = ca.SX.sym("Theta_cmd", 4), ca.SX.sym("fault", 4), ca.SX.sym("Theta", 4)
     x, d, u, ph = ca.SX.sym("x", 6), ca.SX.sym("d_held", 3), ca.SX.sym("u"), ca.SX.sym("ph", 12)
     t0, dt = ca.SX.sym("t0"), ca.SX.sym("dt")
     chain = ca.Function("plant_chain", [Theta_cmd, fault, P], [ca.densify(
         actuator_chain(params, Theta_cmd, fault[0], fault[1], fault[2], fault[3]))],
         ["Theta_cmd", "fault", "P"], ["Theta"])
+    angle, half_step = disturbance.angle(t0), 0.5 * ca.vertcat(*disturbance.omega) * dt
     phasor = ca.Function("plant_phasor", [t0, dt, P], [ca.vertcat(
-        ca.sin(omega * t0 + phase), ca.cos(omega * t0 + phase), ca.sin(0.5 * omega * dt), ca.cos(0.5 * omega * dt))],
-        ["t0", "dt", "P"], ["ph"])
+        ca.sin(angle), ca.cos(angle), ca.sin(half_step), ca.cos(half_step))], ["t0", "dt", "P"], ["ph"])
     S0, C0, s_half, c_half = ph[0:3], ph[3:6], ph[6:9], ph[9:12]
     S_mid, C_mid = _rotated(S0, C0, s_half, c_half)
     S_end, C_end = _rotated(S_mid, C_mid, s_half, c_half)
     stage_d = iter((S0, S_mid, S_mid, S_end))    # rk4_step evaluates f at t, t + dt/2, t + dt/2, t + dt, in this order
+    amp = ca.vertcat(*disturbance.amp)              # d_sin = amp sin(angle), as SinusoidalDisturbance
     x_next = rk4_step(lambda _t, xx: actuated_rhs(xx, Theta, d + amp * next(stage_d), params), 0.0, x, dt)
     substep = ca.Function("plant_substep", [x, Theta, d, P, ph, dt],
                           [ca.densify(x_next), ca.vertcat(S_end, C_end, s_half, c_half)],
