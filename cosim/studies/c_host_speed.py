@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import math
 import os
 import shutil
 import site
@@ -34,7 +33,7 @@ import numpy as np
 
 from cosim import ROOT
 from cosim.fmus.builder import BUILD_DIR
-from cosim.studies.plant_speed import EQ38, INPUTS, OUTPUTS, build_both
+from cosim.studies.plant_speed import EQ38, INPUTS, OUTPUTS, build_both, commands
 
 HOST_SOURCE = ROOT / "docs" / "examples" / "native_plant_host.c"
 
@@ -63,16 +62,15 @@ def build_host() -> Path:
 
 
 def schedule(vr: dict[str, int], h: float, steps: int, start: int) -> str:
-    """The host's stdin: the header (ports, the eq. (38) parameters) and ``steps`` rows of the same
-    actuator commands as :class:`cosim.studies.plant_speed._Stepper`."""
+    """The host's stdin: the header (ports, the eq. (38) parameters) and ``steps`` rows of the
+    benchmark's actuator commands (:func:`cosim.studies.plant_speed.commands`)."""
     parameters = {k: v for k, v in EQ38.items() if k in vr}
     lines = ["R 4 " + " ".join(str(vr[n]) for n in INPUTS), "B 0",
              f"O {len(OUTPUTS)} " + " ".join(str(vr[n]) for n in OUTPUTS),
              f"P {len(parameters)} " + " ".join(f"{vr[k]} {v!r}" for k, v in parameters.items())]
     for k in range(start, start + steps):
         t = k * h
-        lines.append(f"{t!r} {h!r} {10.0 * math.sin(0.5 * t)!r} {-10.0 * math.sin(0.5 * t)!r} 60.0 "
-                     f"{0.2 * math.sin(0.3 * t)!r}")
+        lines.append(" ".join(repr(v) for v in [t, h, *commands(t)]))
     return "\n".join(lines) + "\n"
 
 

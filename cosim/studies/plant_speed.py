@@ -31,6 +31,11 @@ OUTPUTS = ("x", "y", "psi", "u", "v", "r", "delta_R", "tau_X", "tau_Y", "tau_N")
 EQ38 = EQ38_DISTURBANCE.parameters()
 
 
+def commands(t: float) -> list[float]:
+    """The actuator commands [T1, T2, T3, delta_R_cmd] every benchmark host sets at time t."""
+    return [10.0 * math.sin(0.5 * t), -10.0 * math.sin(0.5 * t), 60.0, 0.2 * math.sin(0.3 * t)]
+
+
 def build_floor(force: bool = False, own_binary: bool = True) -> Path:
     """Build ``build/PlantFloor.fmu`` (pythonfmu's builder, the FMUs' binary) or, with ``own_binary=False``,
     ``build/PlantFloorPythonfmu.fmu`` (pythonfmu's binary); atomically, when missing or stale."""
@@ -85,7 +90,7 @@ class _Stepper:
         clock = time.perf_counter
         for i in range(steps):
             t = self.k * h
-            Theta = [10.0 * math.sin(0.5 * t), -10.0 * math.sin(0.5 * t), 60.0, 0.2 * math.sin(0.3 * t)]
+            Theta = commands(t)
             t0 = clock()
             s.setReal(vr_in, Theta)
             t1 = clock()
