@@ -54,11 +54,10 @@ def run_point(run: Mapping[str, Any], system: System, fault_t: Optional[float],
         m["fault_effect"] = metrics.fault_effect(df, twin, fault_t)
         m.update(trim_check(run, df, run_fault(run)))
         record.update(ok=True, metrics=m)
-        from cosim.studies.detector_roc import run_statistics
-        stats = run_statistics(df, twin, system.faults, system.step)
         if any(np.any(df[c].to_numpy(float) != 0) for c in ("controller.rudder_cusum", "controller.T1_glr",
                                                              "controller.T2_glr") if c in df.columns):
-            record["detector_statistics"] = stats      # the ROC's data (noisy sensors only: 0 otherwise)
+            from cosim.studies.detector_roc import run_statistics   # the ROC's data (noisy sensors only: 0 otherwise)
+            record["detector_statistics"] = run_statistics(df, twin, system.faults, system.step)
         if keep_trace:
             record["trace"] = df
     except Exception as exc:  # noqa: BLE001 - a failed run is a result, not the end of the sweep
