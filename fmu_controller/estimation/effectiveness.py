@@ -221,12 +221,11 @@ class EffectivenessEstimator(ResidualEstimator):
         T3 = min(max(T3, p.T3_min), p.T3_max)
         dR = min(max(dR, p.delta_R_min), p.delta_R_max)
         lam = s.excitation_forgetting
-        mean, var, observable = self.mean, self.var, self.observable
+        mean, var, observable, at_limit = self.mean, self.var, self.observable, self.at_limit
         for i, T in enumerate((T1, T2)):
             mean[i] = lam * mean[i] + (1 - lam) * T
             var[i] = lam * var[i] + (1 - lam) * (T - mean[i]) ** 2
             # held at its limit the thrust is a constant whatever e_i: nothing to learn, the estimate holds
-            at_limit = self.at_limit
             at_limit[i] = at_limit[i] + 1 if abs(T) >= p.T12_max - s.limit_band else 0
             excited = math.sqrt(var[i]) >= s.excitation_std and at_limit[i] <= s.limit_grace
             if excited and not observable[i]:
