@@ -17,6 +17,7 @@ equations); the problem is solved as one small bounded problem (below).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -144,6 +145,7 @@ class _Solver:
         scaled residual). Returns ``(x, residual [N, N m], converged)``."""
         m = len(inputs)
         n = 1 + m
+        idx = np.asarray(inputs)
         scale = np.empty(n)
         scale[0] = 1.0
         scale[1:] = np.maximum(np.abs(lo), np.abs(hi))
@@ -158,31 +160,36 @@ class _Solver:
         f.args[2][:], f.args[3][0], f.args[4][:] = e4, u, d
         rs = (1.0 / ROW_SCALE)[:, None] * scale   # J's scaling: rows by 1/ROW_SCALE, x by scale
         J = np.empty((2, n))
+        dT_rows = (2 * idx, 2 * idx + 1)          # dT is (2, 4) column-major: row i of input k at 2 k + i
+        b = ha[3]
         xs = np.empty(n)                          # x / scale
         xs[0] = v0
-        xs[1:] = np.clip(Theta[inputs], lo, hi) / scale[1:]
+        xs[1:] = np.clip(Theta[idx], lo, hi) / scale[1:]
+        sol_scale = scale[1:]
         converged = False
         for _ in range(MAX_ITER):
             v = xs[0]
-            Theta[inputs] = xs[1:] * scale[1:]
+            Theta[idx] = xs[1:] * sol_scale
             f.args[0][0] = v
             f.args[1][:] = Theta
             f()
             r, dT = f.res[0], f.res[2]
             J[:, 0] = f.res[1]
-            J[0, 1:] = dT[0::2][inputs]
-            J[1, 1:] = dT[1::2][inputs]
+            J[0, 1:] = dT[dT_rows[0]]
+            J[1, 1:] = dT[dT_rows[1]]
             J *= rs
-            b = J @ xs - r / ROW_SCALE
-            lb_s[0], ub_s[0] = max(-V_MAX, v - TRUST), min(V_MAX, v + TRUST)
+            np.subtract(J @ xs, r / ROW_SCALE, out=b)
             ha[2][:] = J.ravel(order="F")
-            ha[3][:] = b
             ha[4][:] = b
+            lb_s[0], ub_s[0] = max(-V_MAX, v - TRUST), min(V_MAX, v + TRUST)
             ha[7][:] = xs
             hard()
             sol = hr
             # infeasible (DAQP's answer then violates the rows or the bounds): the elastic step
-            if not (np.abs(J @ sol - b).max() <= 1e-9 and (sol >= lb_s - 1e-9).all() and (sol <= ub_s + 1e-9).all()):
+            # (plain floats: these vectors have at most 4 entries; a NaN fails every comparison)
+            sl, lo_l, hi_l = sol.tolist(), lb_s.tolist(), ub_s.tolist()
+            if not (all(abs(e) <= 1e-9 for e in (J @ sol - b).tolist())
+                    and all(c - 1e-9 <= a <= e + 1e-9 for a, c, e in zip(sl, lo_l, hi_l))):
                 ea = elastic.args
                 ea[0][:] = (W + PENALTY * J.T @ J).ravel(order="F")
                 ea[1][:] = -PENALTY * J.T @ b
@@ -190,9 +197,10 @@ class _Solver:
                 ea[7][:] = xs
                 elastic()
                 sol = elastic.res[0]
-            if not np.isfinite(sol).all():
+                sl = sol.tolist()
+            if not all(math.isfinite(a) for a in sl):
                 break
-            step = np.abs(sol - xs).max()
+            step = max(abs(a - c) for a, c in zip(sl, xs.tolist()))
             xs[:] = sol
             if step < 1e-9:
                 converged = True
