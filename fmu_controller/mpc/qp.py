@@ -9,6 +9,8 @@ horizon happens per sample.
 """
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -39,8 +41,9 @@ class Kernel:
     """
 
     def __init__(self, lateral: LateralModel, tube: Tube, inputs: tuple[int, ...], lb: np.ndarray, ub: np.ndarray,
-                 T_m: float, nU: int, solver: ca.Function, rho_terminal: float, delay_compensation: bool):
-        m, n_w = len(inputs), nU + 3 + 1
+                 T_m: float, blocking: np.ndarray, solver: ca.Function, rho_terminal: float, delay_compensation: bool):
+        m, nU = len(inputs), blocking.shape[1]
+        n_w = nU + 3 + 1
         self.m, self.nU, self.n_w, self.n_q = m, nU, n_w, 6 + m
         x = ca.SX.sym("x", 15 + 3 + m)
         z, Theta_way, u, e4, d, y_t = x[0:3], x[3:7], x[7], x[8:12], x[12:15], x[15:]
@@ -86,52 +89,78 @@ class Kernel:
         self.out = self.post.out("out")
         self.jac = BufferedFunction(lateral.F_jac)
         self.H_finite = False
-        self.gam_index: tuple[np.ndarray, np.ndarray] = (np.zeros(0, int), np.zeros(0, int))   # see _condense
+        # what condense needs of the blocking: the lifted maps X, L (one compiled function per shape) and
+        # where the moves' input weights s_j R_stage go in H
+        N = blocking.shape[0] // m
+        self.N, self.steps_per_move = N, blocking[::m, ::m].sum(axis=0)
+        self.lift = BufferedFunction(_lifted_maps(N, m, blocking))
+        self.X = self.lift.out("X").reshape(3 * N, nU + 3)        # C-order views of the outputs
+        self.L = self.lift.out("L").reshape(3 * N, 3)
+        move, a, b = np.meshgrid(np.arange(nU // m), np.arange(m), np.arange(m), indexing="ij")
+        self.R_index = ((move * m + a) * n_w + move * m + b).ravel()
+
+
+_LIFTED: dict = {}
+
+
+def _lifted_maps(N: int, m: int, blocking: np.ndarray) -> ca.Function:
+    """(A, B) -> X = [Gam, Phi] (3N x n_moves m + 3) and L (3N x 3) of eq. (21)'s prediction
+    zb_{i+1} = A^(i+1) zb_0 + sum_k A^(i-k) B Thb_k + sum_{q<=i} A^q c, with the moves held as ``blocking``
+    says: Gam's block (i, j) is the sum of A^(i-k) B over the steps k <= i of move j. One SX function per
+    (N, m, blocking), built once (about 30 ms) and shared by the modes of that shape; its outputs are
+    transposed so that the column-major buffers read as X and L in C order."""
+    key = (N, m, blocking.tobytes())
+    if key not in _LIFTED:
+        A, B = ca.SX.sym("A", 3, 3), ca.SX.sym("B", 3, m)
+        powers = [ca.SX.eye(3)]
+        for _ in range(N):
+            powers.append(ca.mtimes(A, powers[-1]))
+        CB = [ca.SX(3, m)]                        # CB[l] = sum_{q<l} A^q B
+        for q in range(N):
+            CB.append(CB[-1] + ca.mtimes(powers[q], B))
+        held = blocking[::m, ::m]                 # (N, n_moves): step k uses move j
+        start = held.argmax(axis=0)
+        end = start + held.sum(axis=0).astype(int)
+        rows, L, acc = [], [], ca.SX(3, 3)
+        for i in range(N):                        # move j over steps s_j <= k <= min(i, e_j - 1)
+            blocks = [CB[i - s + 1] - CB[i - min(i, e - 1)] if i >= s else ca.SX(3, m) for s, e in zip(start, end)]
+            rows.append(ca.horzcat(*blocks, powers[i + 1]))
+            acc = acc + powers[i]
+            L.append(acc)
+        X, L = ca.vertcat(*rows), ca.vertcat(*L)
+        _LIFTED[key] = ca.Function("lifted_maps", [A, B], [ca.densify(X.T), ca.densify(L.T)], ["A", "B"], ["X", "L"])
+    return _LIFTED[key]
 
 
 def condense(kernel: "Kernel", A: np.ndarray, B: np.ndarray, Q: np.ndarray, P: np.ndarray, R_stage: np.ndarray,
-            blocking: np.ndarray, m: int, N: int, rho_terminal: float) -> None:
+             rho_terminal: float) -> None:
     """The QP's matrices for w = [moves (n_moves x m), zb_0, sigma], written into the mode's kernel.
 
     Move blocking: the N-step input sequence is Tb @ moves, each move held for
     ceil(N / n_moves) steps (at most ``moves`` free moves), which keeps the QP small. With
-    X = [Gam, Phi] (zb_1..zb_N from the moves and zb_0) and L (zb_1..zb_N from c):
+    X = [Gam, Phi] (zb_1..zb_N from the moves and zb_0) and L (zb_1..zb_N from c), both from the
+    kernel's compiled ``lift``:
     H = X' W X + Q at zb_0 + Tb' blockdiag(R_stage) Tb + rho at sigma; g = G c with G = (W X)' L;
     the constant of the objective is 1/2 c' J_c c with J_c = L' W L; zb_N = X_N w + L_N c.
     W = blockdiag(Q, ..., Q, P) over zb_1..zb_N.
 
-    ``R_stage`` = B_tau,sel' R_tau B_tau,sel + R_Theta (eq. 27); ``blocking`` maps the moves to the N-step
-    sequence; ``m`` inputs, horizon ``N``; P the terminal cost (DARE).
+    ``R_stage`` = B_tau,sel' R_tau B_tau,sel + R_Theta (eq. 27); P the terminal cost (DARE).
     """
     k = kernel
-    nU, n_w = k.nU, k.n_w
-    powers = np.empty((N + 1, 3, 3))      # A^0 .. A^N by doubling: A^(j+n) = A^n A^j
-    powers[0], n = np.eye(3), 1
-    powers[1] = A
-    while n < N:
-        top = min(2 * n, N)
-        powers[n + 1:top + 1] = powers[n] @ powers[1:top - n + 1]
-        n = top
-    # Gam: zb_{i+1} from move j (held over steps s_j <= k < e_j) is the sum of A^(i-k) B over
-    # s_j <= k <= min(i, e_j - 1), a difference of the partial sums CB[l] = sum_{q<l} A^q B
-    CB = np.zeros((N + 1, 3, m))
-    np.cumsum(powers[:N] @ B, axis=0, out=CB[1:])
-    hi, lo = k.gam_index
-    X = np.empty((3 * N, nU + 3))
-    X[:, :nU] = (CB[hi] - CB[lo]).transpose(0, 2, 1, 3).reshape(3 * N, nU)       # Gam
-    X[:, nU:] = powers[1:].reshape(3 * N, 3)                                      # Phi
+    nU, n_w, N, m = k.nU, k.n_w, k.N, k.m
+    k.lift.args[0][:] = A.ravel(order="F")
+    k.lift.args[1][:] = B.ravel(order="F")
+    k.lift()
+    X, L = k.X, k.L
     W = np.empty((N, 3, 3))
     W[:-1], W[-1] = Q, P
     WX = (W @ X.reshape(N, 3, nU + 3)).reshape(3 * N, nU + 3)
-    L = np.cumsum(powers[:N], axis=0).reshape(3 * N, 3)
     WL = (W @ L.reshape(N, 3, 3)).reshape(3 * N, 3)
     H = np.zeros((n_w, n_w))
     H[:-1, :-1] = X.T @ WX
     H[nU:nU + 3, nU:nU + 3] += Q
-    steps_per_move = blocking[::m, ::m].sum(axis=0)
-    R_moves = steps_per_move[:, None, None] * R_stage      # Tb' blockdiag(R_stage) Tb: s_j R_stage per move
-    for j, block in enumerate(R_moves):                   # (np.kron with diag(s) costs 5x this loop)
-        H[j * m:(j + 1) * m, j * m:(j + 1) * m] += block
+    R_moves = k.steps_per_move[:, None, None] * R_stage    # Tb' blockdiag(R_stage) Tb: s_j R_stage per move
+    H.ravel()[k.R_index] += R_moves.ravel()
     H[-1, -1] += rho_terminal
     H = 0.5 * (H + H.T)
     # the linear term g = G q, q = [c, z_t, Theta_t]: (X'W)(L c - T_z z_t) - Q z_t at zb_0
@@ -156,4 +185,4 @@ def condense(kernel: "Kernel", A: np.ndarray, B: np.ndarray, Q: np.ndarray, P: n
     k.A[:], k.B[:] = A.ravel(order="F"), B.ravel(order="F")
     k.G[:], k.L_N[:], k.J_c[:] = G.ravel(order="F"), L[-3:].ravel(order="F"), J.ravel(order="F")
     k.H[:], k.A_g[:] = H.ravel(order="F"), A_g.ravel(order="F")
-    k.H_finite = bool(np.isfinite(H).all())
+    k.H_finite = math.isfinite(H.sum())       # a NaN or inf anywhere makes the sum non-finite

@@ -262,14 +262,8 @@ class TubeMPC:
         elif s.solver == "osqp":
             opts.update({"osqp": {"verbose": False, "max_iter": s.max_iter}})
         solver = ca.conic(f"mpc_{len(inputs)}", s.solver, qp, opts)
-        kernel = Kernel(self.lateral, tube, tuple(inputs), lb, ub, s.T_m, blocking.shape[1], solver,
-                         s.rho_terminal, s.delay_compensation)
-        held = blocking[::len(inputs), ::len(inputs)]          # (N, n_moves): step k uses move j
-        start = held.argmax(axis=0)                             # s_j
-        end = start + held.sum(axis=0).astype(int)              # e_j
-        i = np.arange(s.horizon)[:, None]
-        active = i >= start
-        kernel.gam_index = (np.where(active, i - start + 1, 0), np.where(active, i - np.minimum(i, end - 1), 0))
+        kernel = Kernel(self.lateral, tube, tuple(inputs), lb, ub, s.T_m, blocking, solver,
+                        s.rho_terminal, s.delay_compensation)
         return _Mode(tuple(inputs), tube, lb, ub, R_Theta, blocking, kernel, eff=eff)
 
     def _blocking(self, m: int) -> np.ndarray:
@@ -440,8 +434,7 @@ class TubeMPC:
         """The QP's matrices at (A, B) written into the mode's kernel (``qp.condense``)."""
         Bt = self._force_map(u, mode.inputs, mode.eff)
         R_stage = Bt.T @ self.R_tau @ Bt + mode.R_Theta
-        condense(mode.kernel, A, B, self.Q, mode.tube.P, R_stage, mode.blocking, len(mode.inputs), self.s.horizon,
-                 self.s.rho_terminal)
+        condense(mode.kernel, A, B, self.Q, mode.tube.P, R_stage, self.s.rho_terminal)
 
     def _fallback(self, mode: _Mode, z_pred: np.ndarray) -> np.ndarray:
         """Shifted previous plan plus the ancillary law; the ancillary LQR law with no plan."""
