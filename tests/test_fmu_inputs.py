@@ -183,6 +183,20 @@ def test_rudder_measurement_at_the_rudder_limit_is_valid(fmus, controller):
         assert c.get(["rudder_sensor_fault"])["rudder_sensor_fault"] is False
 
 
+@pytest.mark.parametrize("controller", ["FTMPC", "BFTC"])
+def test_a_noisy_rudder_sensor_reads_beyond_the_limit_without_a_sensor_fault(fmus, controller):
+    """A rudder held at its limit, read by a sensor with a bias, a resolution and white noise, reads up to
+    |bias| + quantum + 6 sigma beyond it: still a valid reading; beyond that band it is a sensor fault."""
+    bias, quantum, noise = math.radians(0.2), math.radians(0.05), math.radians(0.1)
+    band = bias + quantum + 6.0 * noise
+    for excess, fault in ((0.99 * band, False), (1.01 * band, True)):
+        with FmuInstance(fmus[controller], "c") as c:
+            c.initialize(parameters={"rudder_bias": bias, "rudder_quantum": quantum, "rudder_noise": noise},
+                         inputs={"u": 2.0})
+            c.set({"u": 2.0, "delta_R_meas": RUDDER_MAX + excess}); c.do_step(0.0, 0.01)
+            assert c.get(["rudder_sensor_fault"])["rudder_sensor_fault"] is fault, excess
+
+
 def test_rudder_measurement_beyond_the_plausibility_limit_is_refused(fmus):
     with FmuInstance(fmus["FTMPC"], "c") as c:
         c.initialize(inputs={"u": 2.0})

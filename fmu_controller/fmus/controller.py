@@ -60,7 +60,11 @@ from fmu_controller.supervisor import Supervisor
 
 _STATE = (("x", "m"), ("y", "m"), ("psi", "rad"), ("u", "m/s"), ("v", "m/s"), ("r", "rad/s"))
 RUDDER_SENSOR_TOL = 1e-6
-"""A measured rudder angle more than this outside [delta_R_min, delta_R_max] [rad] is a sensor fault."""
+"""A measured rudder angle more than this outside [delta_R_min, delta_R_max] [rad] (plus what the rudder
+sensor's own error can add, ``RUDDER_SENSOR_SIGMAS``) is a sensor fault."""
+RUDDER_SENSOR_SIGMAS = 6.0
+"""A rudder at its limit reads up to |rudder_bias| + rudder_quantum + this many rudder_noise beyond it before the
+reading counts as a sensor fault (6 sigma: 1e-9 a sample, about one in 300 h at 100 Hz with the rudder held there)."""
 
 _MEAS = (("x", "m", "north position"), ("y", "m", "east position"), ("psi", "rad", "heading (continuous)"),
          ("u", "m/s", "surge speed"), ("v", "m/s", "sway speed"), ("r", "rad/s", "yaw rate"),
@@ -111,8 +115,10 @@ class ControllerSlave(SafeSlave):
                          f"estimated effectiveness of thruster T{k} (RLS on the force residual): 1 until a loss is "
                          f"detected, then the estimate in steps of 0.05; what the law uses with fault_info = detect", "1")
         self.declare("rudder_sensor_fault", "output", False,
-                     f"delta_R_meas lies outside the rudder range [delta_R_min, delta_R_max] (+-{RUDDER_SENSOR_TOL:g} rad):"
-                     " a sensor fault, not a stuck rudder; the last valid measurement is used meanwhile")
+                     f"delta_R_meas lies outside the rudder range [delta_R_min, delta_R_max] by more than "
+                     f"{RUDDER_SENSOR_TOL:g} rad plus what the rudder sensor's settings allow (|rudder_bias| + "
+                     f"rudder_quantum + {RUDDER_SENSOR_SIGMAS:g} rudder_noise): a sensor fault, not a stuck rudder; the last "
+                     f"valid measurement is used meanwhile")
         for name, unit in _STATE:
             self.declare(f"{name}_est", "output", 0.0, f"the estimate of {name} the laws use (the state filter's; "
                          f"the measured {name} with ideal sensors)", unit)
@@ -152,8 +158,10 @@ class ControllerSlave(SafeSlave):
     # -------------------------------------------------------------- FMI hooks
     def on_exit_initialization(self):
         params = self.model_parameters()
-        self._rudder_range = (params.delta_R_min - RUDDER_SENSOR_TOL, params.delta_R_max + RUDDER_SENSOR_TOL)
         sensors = self.read_settings(SensorSettings)
+        tol = (RUDDER_SENSOR_TOL + abs(sensors.rudder_bias) + sensors.rudder_quantum
+               + RUDDER_SENSOR_SIGMAS * sensors.rudder_noise)      # a noisy sensor reads a rudder at its limit beyond it
+        self._rudder_range = (params.delta_R_min - tol, params.delta_R_max + tol)
         rudder_std = math.sqrt(sensors.rudder_noise ** 2 + sensors.rudder_quantum ** 2 / 12.0)
         detector = RudderStuckDetector(delta_min=params.delta_R_min, delta_max=params.delta_R_max,
                                        threshold=self.detect_threshold, persistence=int(self.detect_persistence),
