@@ -43,7 +43,7 @@ def small(tmp_path_factory):
 
 def test_seed_axis_expands_to_whole_numbers_and_keeps_other_keys():
     runs = plan.expand(sweep_spec.load_spec(sweep_spec.SWEEPS_DIR / "monte_carlo.toml"))
-    assert len(runs) == 216 and len({r["key"] for r in runs}) == 216
+    assert len(runs) == 288 and len({r["key"] for r in runs}) == 288
     assert sorted({r["seed"] for r in runs}) == list(range(1, 13))
     assert all(isinstance(r["seed"], int) for r in runs)
     # a spec without the new axes has runs without them (their keys are those of before)

@@ -2,7 +2,7 @@
 0.5 s, FTMPC's heading RMS after the fault against its noise-free value and the baselines.
 
     python -m cosim.studies.sea_acceptance --noisy results/monte_carlo --ideal results/monte_carlo_ideal \
-        [--fault-free results/false_alarms] [--heading-std-deg 0.1]
+        [--fault-free results/false_alarms] [--heading-std-deg D]
 
 * **False alarms**: runs with ``false_alarm`` (any alarm at or before its fault, or of a fault that is not
   there; ``cosim.studies.alarms``) in the noisy campaign and the fault-free one, and the fault-free time they
@@ -10,12 +10,16 @@
 * **Rudder detection**: the fraction of the noisy campaign's runs whose ``detection_delay_s`` is at most 0.5 s.
 * **Heading RMS after the fault** (``heading_error_rms_deg``, the true heading): per controller and current,
   the median and p95 over the seeds and faults; FTMPC's bound is 1.5 x its noise-free value (the same cells
-  with ideal sensors, median over the cells) + the heading sensor's std (``--heading-std-deg``; the preset's
-  white noise 0.1 deg, or its total accuracy sqrt(0.1^2 + 0.5^2) = 0.51 deg with the bias).
+  with ideal sensors, median over the cells) + the heading sensor's standard deviation: by default its error
+  against the true heading, ``heading_std`` of the base case's plant (the REMUS 100 preset: 0.1 deg white noise,
+  0.1 deg resolution and a 0.5 deg calibration bias, sqrt(0.1^2 + 0.1^2/12 + 0.5^2) = 0.51 deg: an AHRS sheet's
+  "heading accuracy"); ``--heading-std-deg`` sets another. The white noise alone is printed beside it: the bias is
+  constant, so no controller can remove it from what these channels measure in a run of seconds.
 """
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -32,6 +36,14 @@ def false_alarm_hours(df) -> tuple[int, float]:
     return alarms, float(ok["stop_time"].astype(float).sum()) / 3600.0
 
 
+def heading_std(plant_parameters: dict) -> tuple[float, float]:
+    """(total, white) standard deviation [rad] of a heading reading against the true heading: white noise,
+    resolution (uniform, q^2 / 12) and the constant bias; and the white noise with the resolution alone."""
+    get = lambda k: float(plant_parameters.get(f"heading_{k}", 0.0))   # noqa: E731
+    white = get("noise") ** 2 + get("quantum") ** 2 / 12.0
+    return math.sqrt(white + get("bias") ** 2), math.sqrt(white)
+
+
 def rms_table(df):
     """median and p95 of the heading RMS after the fault per controller and current."""
     ok = df[df["ok"].astype(bool)]
@@ -46,9 +58,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--noisy", type=Path, required=True, help="the Monte Carlo campaign's result folder")
     ap.add_argument("--ideal", type=Path, required=True, help="the same cells with ideal sensors")
     ap.add_argument("--fault-free", type=Path, default=None, help="a campaign of fault-free runs")
-    ap.add_argument("--heading-std-deg", type=float, default=0.1)
+    ap.add_argument("--heading-std-deg", type=float, default=None,
+                    help="the heading sensor's standard deviation (default: the base case's, bias included)")
     a = ap.parse_args(argv)
     noisy, ideal = load_results(a.noisy), load_results(a.ideal)
+    std_deg = a.heading_std_deg
+    if std_deg is None:
+        from cosim.config.case import load_case
+        case = str(noisy["case"].iloc[0])
+        total, white = heading_std(load_case(case).fmus["plant"]["parameters"])
+        std_deg = math.degrees(total)
+        print(f"heading sensor of {case}: standard deviation {std_deg:.3f} deg against the true heading "
+              f"({math.degrees(white):.3f} deg without its constant bias)")
     alarms, hours = false_alarm_hours(noisy)
     print(f"noisy campaign: {len(noisy)} runs, {alarms} with a false alarm, {hours:.2f} h fault-free (twins)")
     if a.fault_free is not None:
@@ -68,7 +89,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"  {ctl:8s} current {cur:.1f}: {row['median']:.3f} / {row['p95']:.3f} ({int(row['runs'])}) | {ref:.3f}")
     for cur in sorted(set(t_noisy.index.get_level_values(1))):
         f = t_noisy.loc[("ftmpc", cur)]
-        bound = 1.5 * t_ideal["median"].get(("ftmpc", cur), float("nan")) + a.heading_std_deg
+        bound = 1.5 * t_ideal["median"].get(("ftmpc", cur), float("nan")) + std_deg
         others = t_noisy.xs(cur, level=1).drop(index="ftmpc", errors="ignore")
         line = f"current {cur:.1f}: FTMPC median {f['median']:.3f} <= bound {bound:.3f}: {f['median'] <= bound}; "
         if others.empty:
