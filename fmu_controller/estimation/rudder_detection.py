@@ -24,8 +24,13 @@ way (the sensor's bias, which is not observable while the rudder follows its com
 stuck offset of ``shift`` [rad] beyond the band (k_a = shift / (2 noise_std)); its threshold h is
 ``cusum_h`` or, when that is 0, the h at which the test false-alarms ``false_alarm_rate`` times an
 hour (Siegmund's approximation: ``sequential_test.cusum_threshold``). Alpha is then the mean measured
-angle over the samples since the statistic last left zero (at most 10). ``noise_std`` = 0, the
-default, is the fixed-threshold test above, unchanged.
+angle over the samples since the statistic last left zero (at most 10) that a stuck rudder can have
+given: the trailing run of them within ``STUCK_AGREEMENT`` * sqrt(2) * ``noise_std`` of the latest (a
+stuck rudder reads one angle up to the noise; the bias is common to all). The statistic can leave zero a
+sample or more before the fault on noise alone (a healthy residual of ~3.5 std does it), and such a
+sample shows where the rudder was, not where it stuck: averaged in, it put alpha at 3.2 deg for a rudder
+stuck at 15 deg (roc_thrusters, seed 7). ``noise_std`` = 0, the default, is the fixed-threshold test
+above, unchanged.
 """
 from __future__ import annotations
 
@@ -36,6 +41,9 @@ from dataclasses import dataclass, field
 from auv_model.parameters import TABLE1
 from fmu_controller.estimation.sequential_test import Cusum, cusum_threshold
 
+STUCK_AGREEMENT = 4.0
+"""two readings of a stuck rudder differ by noise alone (std sqrt(2) * noise_std): one farther than this many
+of those std from the latest was taken before the rudder stuck and is left out of alpha"""
 
 @dataclass
 class RudderStuckDetector:
@@ -119,8 +127,20 @@ class RudderStuckDetector:
             self._window = (self._window + [delta_meas])[-max(1, min(c.run, 10)):] if c.run else []
         if alarm and not self.detected:
             self.detected, self.detection_time = True, t
-            self.alpha_est = sum(self._window) / len(self._window) if self._window else delta_meas
+            stuck = self.stuck_samples()
+            self.alpha_est = sum(stuck) / len(stuck) if stuck else delta_meas
         return self.detected
+
+    def stuck_samples(self) -> list[float]:
+        """The window's trailing samples that agree with its latest within ``STUCK_AGREEMENT`` * sqrt(2) *
+        ``noise_std`` (the rudder sticks once: the run ends at the first sample that does not agree)."""
+        if not self._window:
+            return []
+        tol = STUCK_AGREEMENT * math.sqrt(2.0) * self.noise_std
+        last, n = self._window[-1], 1
+        while n < len(self._window) and abs(self._window[-1 - n] - last) <= tol:
+            n += 1
+        return self._window[-n:]
 
     def published(self, command: float) -> None:
         """Record the rudder command the controller has just published."""
