@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from cosim.studies.closed_loop import ActuatorFault, heading_error_deg, run
+from auv_model import model
 from cosim.studies import metrics
 from estimation_runs import EQ38, BiasedDisturbance, scaled_params
 from fmu_controller.mpc import tube_mpc as ftmpc_mod
@@ -54,6 +55,44 @@ def test_constant_yaw_moment_and_stuck_rudder_leave_no_steady_heading_error(faul
     df, _ = closed(fault_info, T2, k)
     assert steady_error_deg(df) < STEADY_BAND_DEG
     assert (df["status"] != 2).all()
+
+
+class _AlphaOff:
+    """The law told the stuck angle with an error (as a noisy detector's estimate can have it)."""
+
+    def __init__(self, law, error):
+        self.law, self.error = law, error
+
+    def __getattr__(self, name):
+        return getattr(self.law, name)
+
+    def step(self, meas, psi_ref, fault):
+        if fault.rudder_stuck:
+            fault = FaultInfo(True, fault.alpha + self.error, *fault.effectiveness)
+        return self.law.step(meas, psi_ref, fault)
+
+
+@lru_cache(maxsize=None)
+def closed_alpha_off(error_deg: float) -> tuple[pd.DataFrame, TubeMPC]:
+    law = TubeMPC(MPCSettings(horizon=10, Tm=T_M, actuators="rudder_first", disturbance_estimation=True))
+    sup = Supervisor(_AlphaOff(law, math.radians(error_deg)), "oracle", True)
+    df = run(sup, AUVPlantModel(disturbance=EQ38), STOP, T_M, lambda s: 0.0, ActuatorFault(1.5, alpha=math.radians(15.0)))
+    return df, law
+
+
+@pytest.mark.parametrize("error_deg", [-2.0, 3.0])
+def test_an_error_in_the_stuck_angle_is_absorbed_by_the_disturbance_estimate(error_deg):
+    """The disturbance estimate explains the stuck rudder with the angle the law predicts with, so the
+    force the wrong alpha misses is absorbed like any persistent disturbance: the steady heading error is
+    that of the run told the right angle (within 0.01 deg; explained with the measured angle instead, the
+    error was 0.06-0.07 deg), and d_hat moves by the stuck rudder's force between the two angles (eq. 9)."""
+    (df, law), (df0, law0) = closed_alpha_off(error_deg), closed_alpha_off(0.0)
+    assert abs(steady_error_deg(df) - steady_error_deg(df0)) < 0.01
+    assert (df["status"] != 2).all()
+    u = float(df["u"].iloc[-1])
+    missed = np.asarray(model.tau_c(u, T_M, math.radians(15.0)) - model.tau_c(u, T_M, math.radians(15.0 + error_deg)),
+                        dtype=float).ravel()
+    assert law.d_hat[1:] - law0.d_hat[1:] == pytest.approx(missed[1:], rel=0.1)
 
 
 def test_without_estimation_the_same_bias_leaves_an_offset():

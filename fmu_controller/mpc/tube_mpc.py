@@ -290,7 +290,11 @@ class TubeMPC:
             if self._fault_key is not None and fault_key != self._fault_key:
                 self.estimator.reset()      # the model error absorbed so far no longer applies: bound restarts
             self._fault_key = fault_key
-            self.d_hat = self.estimator.update(np.array([u, meas.v, meas.r]), float(meas.delta_R_meas), fault)
+            # d_hat explains the rudder with the angle the law predicts and trims with: once the rudder is known
+            # stuck, alpha, so an error in alpha (sensor noise and bias in its estimate) is absorbed as a
+            # persistent disturbance instead of being left as a steady heading offset
+            rudder = fault.alpha if fault.rudder_stuck else float(meas.delta_R_meas)
+            self.d_hat = self.estimator.update(np.array([u, meas.v, meas.r]), rudder, fault)
         if mode.tube is None:
             return self._not_controllable(fault)
         k = mode.kernel
