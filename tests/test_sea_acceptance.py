@@ -25,3 +25,19 @@ def test_heading_std_is_the_rms_error_of_the_simulated_compass(bias_deg):
     assert math.sqrt(np.mean(np.square(err))) == pytest.approx(total, rel=0.02)
     assert np.std(err) == pytest.approx(white, rel=0.02)
     assert total >= white and (total == white) == (bias_deg == 0.0)
+
+
+def test_campaign_table_aggregates_per_controller_and_current():
+    import pandas as pd
+    from cosim.studies.sea_acceptance import campaign_table
+    rows = [dict(controller="ftmpc", current_speed=0.0, ok=True, recovered=k < 3, **{
+        "m.fault_effect.max_heading_deviation_deg": float(k), "m.heading_error_rms_deg": 10.0 + k,
+        "m.detection_delay_s": 0.01 * (k + 1), "m.false_alarm": k == 0}) for k in range(4)]
+    rows.append(dict(rows[0], ok=False, recovered=False))        # a failed run counts nowhere
+    rows.append(dict(rows[0], controller="bftc"))
+    t = campaign_table(pd.DataFrame(rows))
+    f = t.loc[("ftmpc", 0.0)]
+    assert f["runs"] == 4 and f["recovered"] == 0.75 and f["false_alarms"] == 1
+    assert f["effect_median"] == 1.5 and f["rms_p95"] == pytest.approx(np.percentile([10, 11, 12, 13], 95))
+    assert f["delay_max"] == pytest.approx(0.04)
+    assert t.loc[("bftc", 0.0)]["runs"] == 1

@@ -25,7 +25,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["main", "false_alarm_hours", "rms_table"]
+__all__ = ["main", "campaign_table", "false_alarm_hours", "heading_std", "rms_table"]
 
 
 def false_alarm_hours(df) -> tuple[int, float]:
@@ -42,6 +42,24 @@ def heading_std(plant_parameters: dict) -> tuple[float, float]:
     get = lambda k: float(plant_parameters.get(f"heading_{k}", 0.0))   # noqa: E731
     white = get("noise") ** 2 + get("quantum") ** 2 / 12.0
     return math.sqrt(white + get("bias") ** 2), math.sqrt(white)
+
+
+def campaign_table(df):
+    """Per controller and current: runs, recovered fraction, the fault's effect (max |psi - psi_twin|) and the
+    heading RMS after the fault at the median and p95, runs with a false alarm, rudder detection delay median
+    and max."""
+    ok = df[df["ok"].astype(bool)].copy()
+    ok["false_alarm"] = ok["m.false_alarm"].fillna(False).astype(bool)
+    g = ok.groupby(["controller", "current_speed"])
+    dev, rms, delay = (g[c] for c in ("m.fault_effect.max_heading_deviation_deg", "m.heading_error_rms_deg",
+                                      "m.detection_delay_s"))
+    out = g.size().rename("runs").to_frame()
+    out["recovered"] = g["recovered"].mean()
+    out["effect_median"], out["effect_p95"] = dev.median(), dev.quantile(0.95)
+    out["rms_median"], out["rms_p95"] = rms.median(), rms.quantile(0.95)
+    out["false_alarms"] = g["false_alarm"].sum()
+    out["delay_median"], out["delay_max"] = delay.median(), delay.max()
+    return out
 
 
 def rms_table(df):
@@ -82,6 +100,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     d = ok["m.detection_delay_s"].astype(float)
     print(f"rudder detected within 0.5 s: {int((d <= 0.5).sum())} of {len(ok)} runs ({np.mean(d <= 0.5):.1%}); "
           f"delay median {np.nanmedian(d):.3g} s, max {np.nanmax(d):.3g} s, never {int(d.isna().sum())}")
+    print("per controller and current (runs | recovered | max |psi - psi_twin| median / p95 [deg] | heading RMS "
+          "after the fault median / p95 [deg] | runs with a false alarm | rudder detection delay median / max [s]):")
+    for (ctl, cur), r in campaign_table(noisy).iterrows():
+        print(f"| {ctl} | {cur:g} | {int(r['runs'])} | {r['recovered']:.2f} | {r['effect_median']:.3g} / "
+              f"{r['effect_p95']:.3g} | {r['rms_median']:.3g} / {r['rms_p95']:.3g} | {int(r['false_alarms'])} | "
+              f"{r['delay_median']:.2g} / {r['delay_max']:.2g} |")
     t_noisy, t_ideal = rms_table(noisy), rms_table(ideal)
     print("heading RMS after the fault [deg] (true heading): noisy median / p95 (runs) | ideal median")
     for (ctl, cur), row in t_noisy.iterrows():
