@@ -44,6 +44,16 @@ def heading_std(plant_parameters: dict) -> tuple[float, float]:
     return math.sqrt(white + get("bias") ** 2), math.sqrt(white)
 
 
+def base_case(results: Path):
+    """The base case of the sweep whose results are in ``results`` (its spec, from ``sweep.json``)."""
+    import json
+
+    from cosim.config.sweep_spec import load_spec
+    spec = json.loads((results / "sweep.json").read_text())["spec"]
+    path = Path(spec) if Path(spec).is_absolute() else Path(__file__).resolve().parents[2] / spec
+    return load_spec(path).case
+
+
 def campaign_table(df):
     """Per controller and current: runs, recovered fraction, the fault's effect (max |psi - psi_twin|) and the
     heading RMS after the fault at the median and p95, runs with a false alarm, rudder detection delay median
@@ -82,11 +92,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     noisy, ideal = load_results(a.noisy), load_results(a.ideal)
     std_deg = a.heading_std_deg
     if std_deg is None:
-        from cosim.config.case import load_case
-        case = str(noisy["case"].iloc[0])
-        total, white = heading_std(load_case(case).fmus["plant"]["parameters"])
+        case = base_case(a.noisy)
+        total, white = heading_std(case.fmus["plant"]["parameters"])
         std_deg = math.degrees(total)
-        print(f"heading sensor of {case}: standard deviation {std_deg:.3f} deg against the true heading "
+        print(f"heading sensor of {case.name}: standard deviation {std_deg:.3f} deg against the true heading "
               f"({math.degrees(white):.3f} deg without its constant bias)")
     alarms, hours = false_alarm_hours(noisy)
     print(f"noisy campaign: {len(noisy)} runs, {alarms} with a false alarm, {hours:.2f} h fault-free (twins)")
