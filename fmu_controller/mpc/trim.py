@@ -111,6 +111,7 @@ class _Solver:
         self.rows = BufferedFunction(ca.Function("trim_rows", [v, Th, e, u, d], [
             ca.densify(rows), ca.densify(ca.jacobian(rows, v)), ca.densify(ca.jacobian(rows, Th))]))
         self.qps: dict[tuple[int, int], BufferedFunction] = {}
+        self._setups: dict = {}
         for n in (2, 3, 4):                  # v and one to three inputs, the trim and its elastic form: built
             for rows_ in (2, 0):             # once here (a conic takes milliseconds to make), not mid-run
                 self.qp(n, rows_)
@@ -129,6 +130,25 @@ class _Solver:
         f()
         return f.res[0].copy(), f.res[1].copy(), f.res[2].reshape(2, 4, order="F").copy()
 
+    def _setup(self, inputs, w, lo, hi) -> tuple:
+        """What an iteration needs of (inputs, weights, bounds), kept for the last few (a controller asks
+        for the same ones at every recomputation of its target): the input indices, the scale [1, range_i],
+        W, the scaled bounds, J's scaling (rows by 1/ROW_SCALE, x by scale) and where dT's rows are."""
+        key = (tuple(inputs), w.tobytes(), lo.tobytes(), hi.tobytes())
+        got = self._setups.get(key)
+        if got is None:
+            idx = np.asarray(inputs)
+            scale = np.empty(1 + len(inputs))
+            scale[0] = 1.0
+            scale[1:] = np.maximum(np.abs(lo), np.abs(hi))
+            rs = (1.0 / ROW_SCALE)[:, None] * scale
+            dT_rows = (2 * idx, 2 * idx + 1)      # dT is (2, 4) column-major: row i of input k at 2 k + i
+            got = (idx, scale, np.diag(w * scale * scale), lo / scale[1:], hi / scale[1:], rs, dT_rows)
+            if len(self._setups) > 64:
+                self._setups.clear()
+            self._setups[key] = got
+        return got
+
     def solve(self, Theta: np.ndarray, inputs: list[int], e4, u, d, w, lo, hi, v0: float = 0.0):
         """Least-effort member of the family within [lo, hi], or the closest one.
 
@@ -143,24 +163,17 @@ class _Solver:
         takes the elastic step instead, ``min 1/2 x' W x + PENALTY/2 |(J x - b) / ROW_SCALE|^2`` within
         the bounds (no equality), so a problem without a trim ends at the closest member (least
         scaled residual). Returns ``(x, residual [N, N m], converged)``."""
-        m = len(inputs)
-        n = 1 + m
-        idx = np.asarray(inputs)
-        scale = np.empty(n)
-        scale[0] = 1.0
-        scale[1:] = np.maximum(np.abs(lo), np.abs(hi))
+        n = 1 + len(inputs)
+        idx, scale, W, lo_s, hi_s, rs, dT_rows = self._setup(inputs, w, lo, hi)
         Theta = Theta.copy()
-        W = np.diag(w * scale * scale)
         hard, elastic = self.qp(n, 2), self.qp(n, 0)
         ha, hr = hard.args, hard.res[0]
         ha[0][:] = W.ravel(order="F")
         lb_s, ub_s = ha[5], ha[6]                 # scaled bounds, written in place
-        lb_s[1:], ub_s[1:] = lo / scale[1:], hi / scale[1:]
+        lb_s[1:], ub_s[1:] = lo_s, hi_s
         f = self.rows
         f.args[2][:], f.args[3][0], f.args[4][:] = e4, u, d
-        rs = (1.0 / ROW_SCALE)[:, None] * scale   # J's scaling: rows by 1/ROW_SCALE, x by scale
         J = np.empty((2, n))
-        dT_rows = (2 * idx, 2 * idx + 1)          # dT is (2, 4) column-major: row i of input k at 2 k + i
         b = ha[3]
         xs = np.empty(n)                          # x / scale
         xs[0] = v0
@@ -214,12 +227,18 @@ class _Solver:
 _SOLVERS: dict = {}
 
 
+_LAST: list = [None, None]       # (parameters, solver) of the last call: a controller asks with the same object
+
+
 def _solver(p: AUVParameters) -> _Solver:
+    if p is _LAST[0]:
+        return _LAST[1]
     key = tuple(sorted(vars(p).items()))
     if key not in _SOLVERS:
         if len(_SOLVERS) > 16:
             _SOLVERS.clear()
         _SOLVERS[key] = _Solver(p)
+    _LAST[:] = [p, _SOLVERS[key]]
     return _SOLVERS[key]
 
 
@@ -259,7 +278,7 @@ def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInf
         Sway speed the iteration starts from [m/s] (e.g. the last trim's).
     """
     d_hat = np.asarray(d_hat, dtype=float)
-    if d_hat.shape != (3,) or not np.all(np.isfinite(d_hat)) or not (np.isfinite(u) and np.isfinite(T_m)):
+    if d_hat.shape != (3,) or not all(math.isfinite(x) for x in (*d_hat.tolist(), u, T_m)):
         raise ValueError(f"d_hat must be 3 finite values and u, T_m finite, got {d_hat}, {u}, {T_m}")
     e4 = model.effectiveness_vector(*fault.effectiveness)
     usable = usable_inputs(fault)
@@ -284,11 +303,11 @@ def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInf
         hi = np.minimum(np.asarray(bounds[1], dtype=float)[keep], hw_hi)
     solver = _solver(p)
     x, r, _ = solver.solve(Theta, chosen, e4, u, d_hat, w, lo, hi, v0)
-    robust = bool(np.all(np.abs(r) <= tol))
+    robust = all(abs(ri) <= tol for ri in r.tolist())
     exists = robust
     if not robust and bounds is not None:
         x, r, _ = solver.solve(Theta, chosen, e4, u, d_hat, w, hw_lo, hw_hi, x[0])
-        exists = bool(np.all(np.abs(r) <= tol))
+        exists = all(abs(ri) <= tol for ri in r.tolist())
     Theta[chosen] = x[1:]
     reason = ""
     if not exists:
