@@ -1,4 +1,6 @@
 """Thruster effectiveness estimator: detection delay, accuracy, no false alarms, observability."""
+import json
+
 import numpy as np
 import pytest
 
@@ -162,3 +164,14 @@ def test_a_restored_state_keeps_the_count_of_samples_at_the_limit():
             seen[name].append(bool(est.observable[0]))
             est.published([T1, 0.0, T_M, 0.0])
     assert seen["b"] == seen["a"][112:] and True in seen["b"] and False in seen["b"]
+
+
+@pytest.mark.parametrize("nu, delta", [([np.nan, 0.0, 0.0], 0.0), ([1.5, np.inf, 0.0], 0.0),
+                                       ([np.inf, -np.inf, 0.0], 0.0), ([1.5, 0.0, 0.0], np.nan)])
+def test_a_non_finite_measurement_is_refused_and_changes_nothing(nu, delta):
+    est = EffectivenessEstimator(T_m=T_M)
+    est.update(0.0, [1.5, 0.0, 0.0], 0.0)
+    before = json.dumps(est.to_dict())           # (NaN detection times compare equal as text)
+    with pytest.raises(ValueError, match="finite"):
+        est.update(0.01, nu, delta)
+    assert json.dumps(est.to_dict()) == before

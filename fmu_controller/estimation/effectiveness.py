@@ -208,7 +208,8 @@ class EffectivenessEstimator(ResidualEstimator):
             ``noise_aware``: the state filter's estimate of [e1, e2] and its variances, used instead of the RLS.
         """
         nu = np.asarray(nu, dtype=float)
-        if nu.shape != (3,) or not np.all(np.isfinite(nu)) or not math.isfinite(delta_R_meas):
+        # (a sum of finite values is finite; on plain floats, so inf - inf is a quiet NaN)
+        if nu.shape != (3,) or not math.isfinite(sum(nu.tolist()) + float(delta_R_meas)):
             raise ValueError(f"nu must be 3 finite values and delta_R_meas finite, got {nu}, {delta_R_meas}")
         if self.nu_prev is None:
             self.nu_prev = nu
