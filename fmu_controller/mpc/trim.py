@@ -149,7 +149,8 @@ class _Solver:
             self._setups[key] = got
         return got
 
-    def solve(self, Theta: np.ndarray, inputs: list[int], e4, u, d, w, lo, hi, v0: float = 0.0):
+    def solve(self, Theta: np.ndarray, inputs: list[int], e4, u, d, w, lo, hi, v0: float = 0.0,
+              step_tol: float = 1e-9):
         """Least-effort member of the family within [lo, hi], or the closest one.
 
         Over x = [v, Theta_sel] (scaled by [1, range_i])::
@@ -162,7 +163,8 @@ class _Solver:
         are exact there). Where the linearised rows cannot be met within the bounds the iteration
         takes the elastic step instead, ``min 1/2 x' W x + PENALTY/2 |(J x - b) / ROW_SCALE|^2`` within
         the bounds (no equality), so a problem without a trim ends at the closest member (least
-        scaled residual). Returns ``(x, residual [N, N m], converged)``."""
+        scaled residual). The iteration stops at a step (scaled) below ``step_tol``. Returns
+        ``(x, residual [N, N m], converged)``."""
         n = 1 + len(inputs)
         idx, scale, W, lo_s, hi_s, rs, dT_rows = self._setup(inputs, w, lo, hi)
         Theta = Theta.copy()
@@ -215,7 +217,7 @@ class _Solver:
                 break
             step = max(abs(a - c) for a, c in zip(sl, xs.tolist()))
             xs[:] = sol
-            if step < 1e-9:
+            if step < step_tol:
                 converged = True
                 break
         x = xs * scale
@@ -244,7 +246,7 @@ def _solver(p: AUVParameters) -> _Solver:
 
 def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInfo(), p: AUVParameters = TABLE1,
                         inputs=None, weights=None, bounds=None, tol: float = 1e-3,
-                        v0: float = 0.0) -> SteadyStateTarget:
+                        v0: float = 0.0, step_tol: float = 1e-9) -> SteadyStateTarget:
     """The least-effort trim of the lateral dynamics (sway and yaw rows of eq. 4 at r = 0, u held) with
     d = d_hat, over the whole family in v, within ``bounds``; the hardware limits decide whether a trim
     exists at all.
@@ -276,6 +278,10 @@ def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInf
         Row residual [N, N m] above which a member is not a trim.
     v0 : float
         Sway speed the iteration starts from [m/s] (e.g. the last trim's).
+    step_tol : float
+        The first stage's iteration stops at a step below this (x scaled by [1, range_i]); the iteration
+        converges linearly (a step about 2e-3 of the last one in the MPC's cells), so its error is a small
+        fraction of it.
     """
     d_hat = np.asarray(d_hat, dtype=float)
     if d_hat.shape != (3,) or not all(math.isfinite(x) for x in (*d_hat.tolist(), u, T_m)):
@@ -302,7 +308,7 @@ def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInf
         lo = np.maximum(np.asarray(bounds[0], dtype=float)[keep], hw_lo)
         hi = np.minimum(np.asarray(bounds[1], dtype=float)[keep], hw_hi)
     solver = _solver(p)
-    x, r, _ = solver.solve(Theta, chosen, e4, u, d_hat, w, lo, hi, v0)
+    x, r, _ = solver.solve(Theta, chosen, e4, u, d_hat, w, lo, hi, v0, step_tol)
     robust = all(abs(ri) <= tol for ri in r.tolist())
     exists = robust
     if not robust and bounds is not None:

@@ -95,6 +95,9 @@ TARGET_D_TOL = 0.05
 """The steady-state target is recomputed when d_hat's sway force or yaw moment moved this much [N, N m] ..."""
 TARGET_U_TOL = 0.02
 """... or the surge speed this much [m/s] since it was last computed (or the mode changed)."""
+TARGET_STEP_TOL = 1e-6
+"""The target's iteration stops at a (scaled) step below this: one iteration fewer than converging to 1e-9
+from the last target's sway speed (its error is then about 2e-3 of it: the iteration converges linearly)."""
 RUDDER_INPUTS = (3,)
 """delta_R alone: the paper's conventional MPC (actuators = "rudder")."""
 
@@ -391,7 +394,7 @@ class TubeMPC:
         known = FaultInfo(fault.rudder_stuck, fault.alpha, float(e4[0]), float(e4[1]))
         w = np.concatenate([[self.s.q_v], np.diag(mode.R_Theta)])
         t = steady_state_target(d, u, self.s.T_m, known, self.p, inputs=inputs, weights=w,
-                                bounds=(mode.tube.lb, mode.tube.ub), v0=v0)
+                                bounds=(mode.tube.lb, mode.tube.ub), v0=v0, step_tol=TARGET_STEP_TOL)
         self.target = Target(np.concatenate([[0.0, t.v, 0.0], t.Theta[inputs]]), t.exists, t.reason, t.robust)
         return self.target
 
