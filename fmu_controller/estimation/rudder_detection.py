@@ -45,6 +45,7 @@ STUCK_AGREEMENT = 4.0
 """two readings of a stuck rudder differ by noise alone (std sqrt(2) * noise_std): one farther than this many
 of those std from the latest was taken before the rudder stuck and is left out of alpha"""
 
+
 @dataclass
 class RudderStuckDetector:
     """``delta_min``/``delta_max``: the rudder range [rad] (the model's ``delta_R_min``/``delta_R_max``;
