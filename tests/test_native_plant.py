@@ -24,9 +24,9 @@ from cosim.config.case import load_case
 from cosim.engine.loop import run_system
 from cosim.engine.system import build_system
 from cosim.fmus import native
-from cosim.fmus.binary import fmi_headers
 from cosim.fmus.builder import ensure_built
 from cosim.hosting.instance import FmuError, FmuInstance
+from cosim.studies.c_host_speed import build_host, host_input
 
 ROOT = Path(__file__).resolve().parent.parent
 HOST_C = ROOT / "docs" / "examples" / "native_plant_host.c"
@@ -339,14 +339,8 @@ def test_fmu_state_round_trips_exactly_through_bytes_into_another_instance(nativ
 # ------------------------------------------------------------------ hosts with no Python
 def _host_input(rows, md, parameters=PARAMETERS) -> str:
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    lines = [f"R {len(REAL_INPUTS)} " + " ".join(str(vr[n]) for n in REAL_INPUTS),
-             f"B {len(BOOL_INPUTS)} " + " ".join(str(vr[n]) for n in BOOL_INPUTS),
-             f"O {len(OUTPUTS)} " + " ".join(str(vr[n]) for n in OUTPUTS),
-             f"P {len(parameters)} " + " ".join(f"{vr[k]} {v!r}" for k, v in parameters.items())]
-    for t, h, inputs in rows:
-        lines.append(" ".join([repr(t), repr(h)] + [repr(float(inputs[n])) for n in REAL_INPUTS]
-                              + [str(int(inputs[n])) for n in BOOL_INPUTS]))
-    return "\n".join(lines) + "\n"
+    return host_input(vr, REAL_INPUTS, BOOL_INPUTS, OUTPUTS, parameters,
+                      ((t, h, [inputs[n] for n in REAL_INPUTS], [inputs[n] for n in BOOL_INPUTS]) for t, h, inputs in rows))
 
 
 def _host_output(text: str):
@@ -381,10 +375,8 @@ def test_the_c_host_runs_auvplant_from_a_piped_schedule_with_pythonunbuffered_se
     """The Python plant in the same C host: its interpreter must leave the host's C stdio alone (with
     PYTHONUNBUFFERED=1 Python's own setvbuf(stdin) would drop what the host had buffered from the pipe)."""
     import site
-    cc = native.c_compiler()
     folder = _unzipped(plant_fmu, tmp_path)
-    host = tmp_path / "host"
-    subprocess.run([cc, str(HOST_C), "-I", str(fmi_headers()), "-o", str(host), "-ldl"], check=True)
+    host = build_host()
     md = read_model_description(str(plant_fmu))
     rows = schedule()[:300]
     env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "LD_LIBRARY_PATH", "PYTHONHOME")}

@@ -61,17 +61,25 @@ def build_host() -> Path:
     return host
 
 
-def schedule(vr: dict[str, int], h: float, steps: int, start: int) -> str:
-    """The host's stdin: the header (ports, the eq. (38) parameters) and ``steps`` rows of the
-    benchmark's actuator commands (:func:`cosim.studies.plant_speed.commands`)."""
-    parameters = {k: v for k, v in EQ38.items() if k in vr}
-    lines = ["R 4 " + " ".join(str(vr[n]) for n in INPUTS), "B 0",
-             f"O {len(OUTPUTS)} " + " ".join(str(vr[n]) for n in OUTPUTS),
-             f"P {len(parameters)} " + " ".join(f"{vr[k]} {v!r}" for k, v in parameters.items())]
-    for k in range(start, start + steps):
-        t = k * h
-        lines.append(" ".join(repr(v) for v in [t, h, *commands(t)]))
+def host_input(vr: dict[str, int], reals, booleans, outputs, parameters: dict[str, float], rows) -> str:
+    """The example host's stdin (its header comment has the format): the ``reals`` and ``booleans`` inputs,
+    the ``outputs`` and the ``parameters`` by name, then per row ``(t, h, real values, boolean values)``."""
+    def line(key, names):
+        return " ".join([key, str(len(names)), *(str(vr[n]) for n in names)])
+    lines = [line("R", reals), line("B", booleans), line("O", outputs),
+             " ".join(["P", str(len(parameters)), *(f"{vr[k]} {v!r}" for k, v in parameters.items())])]
+    for t, h, real_values, boolean_values in rows:
+        lines.append(" ".join([repr(t), repr(h)] + [repr(float(v)) for v in real_values]
+                              + [str(int(b)) for b in boolean_values]))
     return "\n".join(lines) + "\n"
+
+
+def schedule(vr: dict[str, int], h: float, steps: int, start: int) -> str:
+    """The host's stdin: the ports, the eq. (38) parameters and ``steps`` rows of the benchmark's actuator
+    commands (:func:`cosim.studies.plant_speed.commands`)."""
+    parameters = {k: v for k, v in EQ38.items() if k in vr}
+    rows = ((k * h, h, commands(k * h), ()) for k in range(start, start + steps))
+    return host_input(vr, INPUTS, (), OUTPUTS, parameters, rows)
 
 
 def host_environment(name: str) -> dict[str, str]:
