@@ -41,3 +41,15 @@ def test_campaign_table_aggregates_per_controller_and_current():
     assert f["effect_median"] == 1.5 and f["rms_p95"] == pytest.approx(np.percentile([10, 11, 12, 13], 95))
     assert f["delay_max"] == pytest.approx(0.04)
     assert t.loc[("bftc", 0.0)]["runs"] == 1
+
+
+def test_base_case_is_found_from_the_spec_wherever_the_sweep_ran(tmp_path, monkeypatch):
+    import json
+    from cosim.studies.sea_acceptance import base_case
+    (tmp_path / "sweep.json").write_text(json.dumps({"spec": "cosim/sweeps/monte_carlo_nobias.toml",
+                                                     "base_case": "case1_sea_nobias"}))
+    monkeypatch.chdir(tmp_path)                       # the relative spec path does not exist from here
+    case = base_case(tmp_path)
+    assert case.fmus["plant"]["parameters"]["heading_bias"] == 0.0          # the example case, not case1_sea
+    (tmp_path / "sweep.json").write_text(json.dumps({"spec": None, "base_case": "case1_sea"}))
+    assert base_case(tmp_path).fmus["plant"]["parameters"]["heading_bias"] > 0.0

@@ -25,7 +25,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["main", "campaign_table", "false_alarm_hours", "heading_std", "rms_table"]
+__all__ = ["main", "base_case", "campaign_table", "false_alarm_hours", "heading_std"]
 
 
 def false_alarm_hours(df) -> tuple[int, float]:
@@ -45,13 +45,18 @@ def heading_std(plant_parameters: dict) -> tuple[float, float]:
 
 
 def base_case(results: Path):
-    """The base case of the sweep whose results are in ``results`` (its spec, from ``sweep.json``)."""
+    """The base case of the sweep whose results are in ``results``: from its spec as ``sweep.json`` names it
+    (a path relative to where the sweep ran, tried from here and from the repository), else by its name."""
     import json
 
+    from cosim import ROOT
+    from cosim.config.case import load_case
     from cosim.config.sweep_spec import load_spec
-    spec = json.loads((results / "sweep.json").read_text())["spec"]
-    path = Path(spec) if Path(spec).is_absolute() else Path(__file__).resolve().parents[2] / spec
-    return load_spec(path).case
+    info = json.loads((results / "sweep.json").read_text())
+    for path in ((Path(info["spec"]), ROOT / info["spec"]) if info.get("spec") else ()):
+        if path.is_file():
+            return load_spec(path).case
+    return load_case(info["base_case"])
 
 
 def campaign_table(df):
@@ -70,13 +75,6 @@ def campaign_table(df):
     out["false_alarms"] = g["false_alarm"].sum()
     out["delay_median"], out["delay_max"] = delay.median(), delay.max()
     return out
-
-
-def rms_table(df):
-    """median and p95 of the heading RMS after the fault per controller and current."""
-    ok = df[df["ok"].astype(bool)]
-    g = ok.groupby(["controller", "current_speed"])["m.heading_error_rms_deg"]
-    return g.median().rename("median").to_frame().join(g.quantile(0.95).rename("p95")).join(g.size().rename("runs"))
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -111,26 +109,28 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
           f"delay median {np.nanmedian(d):.3g} s, max {np.nanmax(d):.3g} s, never {int(d.isna().sum())}")
     print("per controller and current (runs | recovered | max |psi - psi_twin| median / p95 [deg] | heading RMS "
           "after the fault median / p95 [deg] | runs with a false alarm | rudder detection delay median / max [s]):")
-    for (ctl, cur), r in campaign_table(noisy).iterrows():
+    t_noisy = campaign_table(noisy)
+    for (ctl, cur), r in t_noisy.iterrows():
         print(f"| {ctl} | {cur:g} | {int(r['runs'])} | {r['recovered']:.2f} | {r['effect_median']:.3g} / "
               f"{r['effect_p95']:.3g} | {r['rms_median']:.3g} / {r['rms_p95']:.3g} | {int(r['false_alarms'])} | "
               f"{r['delay_median']:.2g} / {r['delay_max']:.2g} |")
-    t_noisy, t_ideal = rms_table(noisy), rms_table(ideal)
+    t_ideal = campaign_table(ideal)
     print("heading RMS after the fault [deg] (true heading): noisy median / p95 (runs) | ideal median")
     for (ctl, cur), row in t_noisy.iterrows():
-        ref = t_ideal["median"].get((ctl, cur), float("nan"))
-        print(f"  {ctl:8s} current {cur:.1f}: {row['median']:.3f} / {row['p95']:.3f} ({int(row['runs'])}) | {ref:.3f}")
+        ref = t_ideal["rms_median"].get((ctl, cur), float("nan"))
+        print(f"  {ctl:8s} current {cur:.1f}: {row['rms_median']:.3f} / {row['rms_p95']:.3f} ({int(row['runs'])}) | "
+              f"{ref:.3f}")
     for cur in sorted(set(t_noisy.index.get_level_values(1))):
         f = t_noisy.loc[("ftmpc", cur)]
-        bound = 1.5 * t_ideal["median"].get(("ftmpc", cur), float("nan")) + std_deg
+        bound = 1.5 * t_ideal["rms_median"].get(("ftmpc", cur), float("nan")) + std_deg
         others = t_noisy.xs(cur, level=1).drop(index="ftmpc", errors="ignore")
-        line = f"current {cur:.1f}: FTMPC median {f['median']:.3f} <= bound {bound:.3f}: {f['median'] <= bound}; "
+        line = f"current {cur:.1f}: FTMPC median {f['rms_median']:.3f} <= bound {bound:.3f}: {f['rms_median'] <= bound}; "
         if others.empty:
             line += "no baseline in this campaign"
         else:
-            best_med, best_p95 = others["median"].min(), others["p95"].min()
-            line += (f"no worse than every baseline: median {f['median'] <= best_med} ({best_med:.3f}), "
-                     f"p95 {f['p95'] <= best_p95} ({best_p95:.3f})")
+            best_med, best_p95 = others["rms_median"].min(), others["rms_p95"].min()
+            line += (f"no worse than every baseline: median {f['rms_median'] <= best_med} ({best_med:.3f}), "
+                     f"p95 {f['rms_p95'] <= best_p95} ({best_p95:.3f})")
         print(line)
     return 0
 
