@@ -35,10 +35,11 @@ STOP = 12.0
 
 @lru_cache(maxsize=None)
 def closed(fault_info="oracle", T2=1.0, k=1.0, estimation=True, bias=BIAS, alpha_deg=15.0, stop=STOP,
-           actuators="rudder_first", stuck=True) -> tuple[pd.DataFrame, Supervisor]:
+           actuators="rudder_first", stuck=True, alpha_error_deg=0.0) -> tuple[pd.DataFrame, Supervisor]:
+    """The closed loop; ``alpha_error_deg``: the law is told the stuck angle this much off (``_AlphaOff``)."""
     law = TubeMPC(MPCSettings(horizon=10, Tm=T_M, actuators=actuators, disturbance_estimation=estimation),
                   scaled_params(k))
-    sup = Supervisor(law, fault_info, True)
+    sup = Supervisor(_AlphaOff(law, math.radians(alpha_error_deg)) if alpha_error_deg else law, fault_info, True)
     fault = ActuatorFault(1.5, alpha=math.radians(alpha_deg) if stuck else None, T2_effectiveness=T2)
     df = run(sup, AUVPlantModel(disturbance=BiasedDisturbance(EQ38, bias)), stop, T_M, lambda s: 0.0, fault)
     return df, sup
@@ -72,27 +73,19 @@ class _AlphaOff:
         return self.law.step(meas, psi_ref, fault)
 
 
-@lru_cache(maxsize=None)
-def closed_alpha_off(error_deg: float) -> tuple[pd.DataFrame, TubeMPC]:
-    law = TubeMPC(MPCSettings(horizon=10, Tm=T_M, actuators="rudder_first", disturbance_estimation=True))
-    sup = Supervisor(_AlphaOff(law, math.radians(error_deg)), "oracle", True)
-    df = run(sup, AUVPlantModel(disturbance=EQ38), STOP, T_M, lambda s: 0.0, ActuatorFault(1.5, alpha=math.radians(15.0)))
-    return df, law
-
-
 @pytest.mark.parametrize("error_deg", [-2.0, 3.0])
 def test_an_error_in_the_stuck_angle_is_absorbed_by_the_disturbance_estimate(error_deg):
     """The disturbance estimate explains the stuck rudder with the angle the law predicts with, so the
     force the wrong alpha misses is absorbed like any persistent disturbance: the steady heading error is
     that of the run told the right angle (within 0.01 deg; explained with the measured angle instead, the
     error was 0.06-0.07 deg), and d_hat moves by the stuck rudder's force between the two angles (eq. 9)."""
-    (df, law), (df0, law0) = closed_alpha_off(error_deg), closed_alpha_off(0.0)
+    (df, sup), (df0, sup0) = (closed(bias=(0.0, 0.0, 0.0), alpha_error_deg=e) for e in (error_deg, 0.0))
     assert abs(steady_error_deg(df) - steady_error_deg(df0)) < 0.01
     assert (df["status"] != 2).all()
     u = float(df["u"].iloc[-1])
     missed = np.asarray(model.tau_c(u, T_M, math.radians(15.0)) - model.tau_c(u, T_M, math.radians(15.0 + error_deg)),
                         dtype=float).ravel()
-    assert law.d_hat[1:] - law0.d_hat[1:] == pytest.approx(missed[1:], rel=0.1)
+    assert sup.law.d_hat[1:] - sup0.law.d_hat[1:] == pytest.approx(missed[1:], rel=0.1)
 
 
 def test_without_estimation_the_same_bias_leaves_an_offset():
