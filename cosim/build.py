@@ -11,8 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cosim import ROOT
-from cosim.fmus.builder import FMUS, ensure_built
+from cosim.fmus.builder import FMUS, ensure_built, shown
 
 
 def main(argv=None) -> int:
@@ -40,7 +39,7 @@ def main(argv=None) -> int:
 
         try:
             for spec in args.closed_loop:
-                print(f"built {build_closed_loop(*parse_spec(spec), plant=args.loop_plant).relative_to(ROOT)}")
+                print(f"built {shown(build_closed_loop(*parse_spec(spec), plant=args.loop_plant))}")
         except ValueError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

@@ -33,7 +33,6 @@ import importlib
 import json
 import math
 import re
-import sys
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -53,6 +52,8 @@ _KINDS = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 _STATE_KEY = "__fmi2__"
 _CLASSES: dict[str, type] = {}          # slave module name -> its slave class
 _GUIDS: dict[tuple, Optional[str]] = {}   # (modelDescription.xml, mtime, size) -> its guid
+_ROOT = __name__[:-len("fmu_common.fmi2")]
+"""``_auvfmu_<digest>.``: the private package this copy was loaded into (:mod:`fmu_common.bundle`); "" when imported plainly."""
 _GUID = re.compile(rb'<fmiModelDescription[^>]*?\sguid="([^"]*)"', re.S)
 
 
@@ -65,24 +66,7 @@ def instantiate(messages: list, instance_name: str, resources: str, guid: str, v
     if declared is not None and guid != declared:
         raise ValueError(f"the GUID {guid!r} is not this FMU's ({declared!r} in modelDescription.xml)")
     module_name = (folder / "slavemodule.txt").read_text().strip()
-    _share_packages(folder)
     return Component(messages, _slave_class(module_name), instance_name, str(folder), bool(visible), bool(logging_on))
-
-
-def _share_packages(folder: Path) -> None:
-    """Let the packages already imported from another FMU's folder look in this FMU's copy first.
-
-    Python caches a package by name with the ``__path__`` of the folder it was first imported from: an
-    FMU extracted earlier, which a host may have deleted since (FMPy and our master do on free). A module
-    of that package first needed now (``fmu_controller.fmus.bftc`` after FTMPC.fmu was freed) would then
-    not be found. The FMUs of one build bundle byte-identical packages, so either copy is the same code."""
-    for name, module in list(sys.modules.items()):
-        path = getattr(module, "__path__", None)
-        if not isinstance(path, list):          # not a package, or a namespace package
-            continue
-        here = str(folder.joinpath(*name.split(".")))
-        if here not in path and Path(here, "__init__.py").is_file():
-            path.insert(0, here)
 
 
 def _declared_guid(folder: Path) -> Optional[str]:
@@ -107,7 +91,7 @@ def _declared_guid(folder: Path) -> Optional[str]:
 def _slave_class(module_name: str) -> type:
     """The Fmi2Slave subclass of the slave module with the longest MRO (as pythonfmu's builder picks it)."""
     if module_name not in _CLASSES:
-        module = importlib.import_module(module_name)
+        module = importlib.import_module(_ROOT + module_name)
         found = [v for v in vars(module).values()
                  if isinstance(v, type) and issubclass(v, Fmi2Slave) and v is not Fmi2Slave]
         if not found:

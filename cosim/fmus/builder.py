@@ -6,9 +6,8 @@ replaced by the project's own (``cosim.fmus.binary``, source ``fmu_common/native
 pythonfmu's builder imports the FMU's script in this process and inserts folders into ``sys.path``;
 ``build_one`` puts ``sys.path`` back as it was afterwards.
 
-Each FMU bundles the same project packages (``BUNDLED_PACKAGES``) under the same names, so two
-FMUs loaded into one process share one identical copy (pythonfmu caches modules by name), and
-each FMU's script has a unique module name. A build is skipped when the FMU is newer than every
+Each FMU bundles the project packages (``BUNDLED_PACKAGES``); at run time they are imported under a
+private name per build (``fmu_common/bundle.py``), never over the host's own modules. A build is skipped when the FMU is newer than every
 source file it bundles; the FMU is written to a temporary file first and moved into place, so an
 interrupted build never leaves a half-written FMU.
 """
@@ -47,6 +46,13 @@ FMUS = {
     "Guidance": FmuSpec("Guidance", ROOT / "fmu_controller" / "guidance_slave.py"),
     "AUVPlantNative": FmuSpec("AUVPlantNative", None),   # the plant in C, no Python (cosim.fmus.native)
 }
+
+
+def shown(path: Path) -> str:
+    """``path`` as a message shows it: relative to the repository when inside it (``build/FTMPC.fmu``), else whole
+    (a ``$COSIM_BUILD_DIR`` elsewhere)."""
+    path = Path(path)
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
 def source_files() -> list[Path]:
@@ -129,11 +135,11 @@ def ensure_built(names=None, force: bool = False, quiet: bool = True) -> dict[st
                 if explicit:
                     raise RuntimeError(f"{name}: {LAST_SKIP}")
                 if not quiet:
-                    print(f"skipped {spec.path.relative_to(ROOT)}: {LAST_SKIP}")
+                    print(f"skipped {shown(spec.path)}: {LAST_SKIP}")
                 continue
             if not quiet:
-                print(f"built {spec.path.relative_to(ROOT)}")
+                print(f"built {shown(spec.path)}")
         elif not quiet:
-            print(f"up to date {spec.path.relative_to(ROOT)}")
+            print(f"up to date {shown(spec.path)}")
         paths[name] = spec.path
     return paths

@@ -36,14 +36,6 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2ValueReference)
 
-# Import the installed pythonfmu before any FMU is loaded: a pythonfmu FMU loaded in-process imports
-# `pythonfmu` from its own resources/ (deleted on close) when it is not imported yet, and every later
-# FmuBuilder build in the process would then write FMUs without binaries.
-try:
-    import pythonfmu.builder  # noqa: F401
-except ImportError:  # pragma: no cover - FMUs can be run without pythonfmu installed
-    pass
-
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 _CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
 

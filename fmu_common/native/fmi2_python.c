@@ -156,6 +156,60 @@ static char *uri_to_path(const char *uri)
     return out;
 }
 
+/* ------------------------------------------------------------------ the bundled code */
+static PyObject *bundle_load = NULL;   /* load() of this binary's FMU's fmu_common/bundle.py, run once */
+
+/* fmu_common.bundle.load of the FMU whose resources folder is `resources` (borrowed; NULL with a Python
+ * error set). The file is executed from the FMU, not imported: the host's own modules and sys.path are
+ * left alone, and the FMU's packages are imported under a private name (see fmu_common/bundle.py).
+ * Called with the GIL held, which guards the static. */
+static PyObject *bundle_loader(const char *resources)
+{
+    if (bundle_load != NULL)
+        return bundle_load;
+    static const char tail[] = "/fmu_common/bundle.py";
+    size_t n = strlen(resources);
+    char *file = malloc(n + sizeof tail);
+    PyObject *source = NULL, *code = NULL, *globals = NULL, *io = NULL, *name = NULL;
+    if (file == NULL)
+        return PyErr_NoMemory();
+    memcpy(file, resources, n);
+    memcpy(file + n, tail, sizeof tail);
+    io = PyImport_ImportModule("io");
+    if (io != NULL)
+        source = PyObject_CallMethod(io, "open_code", "s", file);
+    if (source != NULL) {
+        PyObject *bytes = PyObject_CallMethod(source, "read", NULL);
+        PyObject *closed = PyObject_CallMethod(source, "close", NULL);
+        Py_XDECREF(closed);
+        Py_DECREF(source);
+        source = bytes;
+    }
+    if (source != NULL && PyBytes_Check(source))
+        code = Py_CompileString(PyBytes_AS_STRING(source), file, Py_file_input);
+    globals = code != NULL ? PyDict_New() : NULL;
+    name = globals != NULL ? PyUnicode_FromString("_auvfmu_bundle_loader") : NULL;
+    if (name != NULL && PyDict_SetItemString(globals, "__builtins__", PyEval_GetBuiltins()) == 0 &&
+        PyDict_SetItemString(globals, "__name__", name) == 0) {
+        PyObject *done = PyEval_EvalCode(code, globals, globals);
+        if (done != NULL) {
+            bundle_load = PyDict_GetItemString(globals, "load");   /* borrowed from globals, which is kept */
+            if (bundle_load == NULL)
+                PyErr_SetString(PyExc_ImportError, "fmu_common/bundle.py defines no load()");
+            else
+                Py_INCREF(bundle_load);
+        }
+        Py_XDECREF(done);
+    }
+    Py_XDECREF(name);
+    Py_XDECREF(globals);
+    Py_XDECREF(code);
+    Py_XDECREF(source);
+    Py_XDECREF(io);
+    free(file);
+    return bundle_load;
+}
+
 /* ------------------------------------------------------------------ calls into the Component */
 #define BEGIN(c, fallback)                                                    \
     Instance *c = (Instance *)component;                                      \
@@ -264,14 +318,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         goto done;
     }
     PyObject *messages = PyList_New(0);
-    PyObject *sys_path = PySys_GetObject("path");          /* borrowed */
     PyObject *where = PyUnicode_DecodeFSDefault(path);
-    PyObject *module = NULL, *component = NULL;
-    if (messages == NULL || sys_path == NULL || where == NULL)
+    PyObject *module = NULL, *component = NULL, *load = NULL;
+    if (messages == NULL || where == NULL)
         goto python_failed;
-    if (PySequence_Contains(sys_path, where) == 0 && PyList_Insert(sys_path, 0, where) != 0)
+    if ((load = bundle_loader(path)) == NULL)
         goto python_failed;
-    module = PyImport_ImportModule("fmu_common.fmi2");
+    module = PyObject_CallOneArg(load, where);
     if (module == NULL)
         goto python_failed;
     component = PyObject_CallMethod(module, "instantiate", "OsOsii", messages, instanceName, where,
