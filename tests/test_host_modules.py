@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -146,19 +147,25 @@ def test_a_host_that_loads_an_fmu_first_then_imports_gets_its_installed_model(fm
 
 
 @pytest.mark.slow
-def test_the_readme_main_job_then_every_fmu_built_in_the_same_process(tmp_path):
-    """The state the README's first command leaves (build/ with only the main job's FMUs), then what the test
-    suite did in one worker: a case run in-process, then the missing FMUs built in that process."""
+def test_the_readme_main_job_then_the_test_suite_in_one_worker(fmus, tmp_path):
+    """The state the README's first command leaves (a build folder with only the main job's FMUs), then what
+    one test worker did with it: a test loads FTMPC.fmu in-process before anything imports the project (its
+    folder deleted with the test's tmp folder), then the session fixture builds the missing FMUs and a case
+    with BFTC runs in that process. On the old binary the build failed: No module named
+    'fmu_controller.fmus.bftc'."""
+    build = tmp_path / "build"
+    build.mkdir()
+    for name in ("AUVPlant", "FTMPC", "Guidance"):           # what python -m cosim.master case2 leaves
+        shutil.copy2(fmus[name], build / f"{name}.fmu")
     out = run_host(f'''
         import json
-        from cosim.master import main
-        code = main(["case2", "--controllers", "ftmpc", "--no-plots", "--no-twin", "--quiet",
-                     "--out", {str(tmp_path / "results")!r}])
-        from cosim.fmus.builder import BUILD_DIR, ensure_built
-        main_job = sorted(p.name for p in BUILD_DIR.glob("*.fmu"))
-        built = ensure_built(["BFTC"])
-        print(json.dumps({{"code": code, "main_job": main_job, "built": sorted(built)}}))
-    ''', tmp_path, COSIM_BUILD_DIR=str(tmp_path / "build"))
-    assert out["code"] in (0, None)
-    assert "BFTC.fmu" not in out["main_job"] and "FTMPC.fmu" in out["main_job"]
-    assert out["built"] == ["BFTC"]
+        slave, folder, vr = load({str(build / "FTMPC.fmu")!r})
+        slave.doStep(0.0, 0.01)
+        free(slave, folder)
+        from cosim.fmus.builder import ensure_built
+        built = ensure_built()
+        from cosim.studies.case_run import run_case
+        run = run_case("case3", ["bftc"], twin=False)
+        print(json.dumps({{"built": sorted(built), "rows": len(run.traces["bftc"])}}))
+    ''', tmp_path, COSIM_BUILD_DIR=str(build))
+    assert "BFTC" in out["built"] and out["rows"] == 6001      # 60 s in 0.01 s steps
