@@ -30,9 +30,9 @@ pythonfmu methods (``do_step`` returning False is a refused step).
 from __future__ import annotations
 
 import importlib
-import json
 import math
 import re
+import threading
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -40,21 +40,22 @@ from typing import Any, Callable, Optional
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Variability
 
+from .fmi2_state import KINDS, FAILED, INITIALISATION, INSTANTIATED, STEPPING, TERMINATED, FmuStateMixin
 from .status import ERROR, OK, WARNING, DISCARD, InputError
 
-INSTANTIATED = "instantiated"
-INITIALISATION = "initialization mode"
-STEPPING = "step mode"
-TERMINATED = "terminated"
-FAILED = "failed"
 
-_KINDS = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
-_STATE_KEY = "__fmi2__"
 _CLASSES: dict[str, type] = {}          # slave module name -> its slave class
 _GUIDS: dict[tuple, Optional[str]] = {}   # (modelDescription.xml, mtime, size) -> its guid
 _ROOT = __name__[:-len("fmu_common.fmi2")]
 """``_auvfmu_<digest>.``: the private package this copy was loaded into (:mod:`fmu_common.bundle`); "" when imported plainly."""
 _GUID = re.compile(rb'<fmiModelDescription[^>]*?\sguid="([^"]*)"', re.S)
+STOP_TOLERANCE = 1e-9
+"""A step may end past a defined stop time by this much (relative, at least 1e-9 s): the rounding of a time
+summed step by step, not a step of its own."""
+_CALLS = threading.RLock()
+"""Held by every call into an instance of this copy's FMUs: the instances of one build share module-level
+caches and buffers (compiled functions, the trim solver), so calls from several threads take turns. The GIL
+serialises the Python anyway; the lock makes each FMI call atomic, so results do not depend on the threads."""
 
 
 def instantiate(messages: list, instance_name: str, resources: str, guid: str, visible: int,
@@ -66,7 +67,9 @@ def instantiate(messages: list, instance_name: str, resources: str, guid: str, v
     if declared is not None and guid != declared:
         raise ValueError(f"the GUID {guid!r} is not this FMU's ({declared!r} in modelDescription.xml)")
     module_name = (folder / "slavemodule.txt").read_text().strip()
-    return Component(messages, _slave_class(module_name), instance_name, str(folder), bool(visible), bool(logging_on))
+    with _CALLS:
+        return Component(messages, _slave_class(module_name), instance_name, str(folder), bool(visible),
+                         bool(logging_on), guid)
 
 
 def _declared_guid(folder: Path) -> Optional[str]:
@@ -104,12 +107,13 @@ def _label(enum) -> str:
     return getattr(enum, "name", "continuous")   # pythonfmu leaves an unstated variability as None
 
 
-class Component:
+class Component(FmuStateMixin):
     """One FMU instance as FMI 2.0 sees it: its slave, FMI state, logging and last step."""
 
     def __init__(self, messages: list, cls: type, instance_name: str, resources: str, visible: bool,
-                 logging_on: bool):
+                 logging_on: bool, guid: str = ""):
         self.messages = messages
+        self.guid = guid
         self._cls = cls
         self._kwargs = {"instance_name": instance_name, "resources": resources, "visible": visible}
         self.name = instance_name
@@ -118,20 +122,26 @@ class Component:
         self._new_slave()
 
     def _new_slave(self) -> None:
-        self.slave = self._cls(**self._kwargs)
+        self._adopt(self._cls(**self._kwargs))
         self.state = INSTANTIATED
         self.failure: Optional[str] = None       # why the instance is failed (state FAILED)
         self.refused_at: Optional[float] = None  # the time of a Discarded step, until a step succeeds
-        self.last_successful_time = math.nan
+        self.experiment = (0.0, None, None)      # fmi2SetupExperiment's (start, stop or None, tolerance or None)
+        self.last_successful_time = 0.0
+        self._trial: Optional[tuple] = None      # (values set, initialised copy): outputs in Initialization Mode
+
+    def _adopt(self, slave) -> None:
+        """Make ``slave`` this instance's slave: its variable table and the hot path's getters and setters."""
+        self.slave = slave
         self.table: dict[int, tuple] = {}
         for vr, var in self.slave.vars.items():
             self.table[vr] = (var.name, type(var).__name__, var.causality, var.variability, var)
         # the hot path: per type, value reference -> getter / setter where the call is valid
-        self._getters = {k: {} for k in _KINDS}
-        self._setters = {INSTANTIATED: {k: {} for k in _KINDS}, STEPPING: {k: {} for k in _KINDS}}
+        self._getters = {k: {} for k in KINDS}
+        self._setters = {INSTANTIATED: {k: {} for k in KINDS}, STEPPING: {k: {} for k in KINDS}}
         self._setters[INITIALISATION] = self._setters[INSTANTIATED]
         for vr, (name, kind, causality, variability, var) in self.table.items():
-            if kind not in _KINDS:
+            if kind not in KINDS:
                 continue
             self._getters[kind][vr] = var.getter
             if causality in (Fmi2Causality.input, Fmi2Causality.parameter) and \
@@ -214,8 +224,12 @@ class Component:
         if not math.isfinite(start) or (stop_defined and not (math.isfinite(stop) and stop >= start)):
             return self._refuse(f"fmi2SetupExperiment: start time {start!r} and stop time {stop!r} "
                                 "must be finite with stop >= start")
-        return self._run("setupExperiment", lambda: self.slave.setup_experiment(
-            start, stop if stop_defined else None, tolerance if tolerance_defined else None))
+        experiment = (start, stop if stop_defined else None, tolerance if tolerance_defined else None)
+        status = self._run("setupExperiment", lambda: self.slave.setup_experiment(*experiment))
+        if status <= WARNING:
+            self.experiment = experiment
+            self.last_successful_time = start
+        return status
 
     def enter_initialization_mode(self) -> int:
         refused = self._in("fmi2EnterInitializationMode", INSTANTIATED)
@@ -230,6 +244,7 @@ class Component:
         refused = self._in("fmi2ExitInitializationMode", INITIALISATION)
         if refused is not None:
             return refused
+        self._trial = None
         hook = self.slave.fmi_exit_initialization if self._safe else self.slave.exit_initialization_mode
         try:
             hook()
@@ -249,6 +264,10 @@ class Component:
             return refused if refused is not None else self._refuse(
                 f"fmi2DoStep at t = {t!r}: the communication step size {h!r} must be finite and > 0 (and the "
                 "time finite); nothing was done")
+        stop = self.experiment[1]
+        if stop is not None and t + h - stop > STOP_TOLERANCE * max(1.0, abs(stop)):
+            return self._refuse(f"fmi2DoStep from t = {t!r} by {h!r} ends past the stop time {stop!r} given to "
+                                "fmi2SetupExperiment; nothing was done")
         try:
             if self._safe:
                 self.slave.fmi_step(t, h)
@@ -358,13 +377,15 @@ class Component:
         return OK if not self.slave.log_queue else self._collect()
 
     def _get(self, kind: str, vrs: tuple) -> list | int:
+        if self.state == INITIALISATION:
+            return self._get_initial(kind, vrs)
         if self.state != INSTANTIATED:
             getters = self._getters[kind]
             try:
                 fns = [getters[vr] for vr in vrs]
             except KeyError:
                 return self._get_refusal(kind, vrs)
-            convert = _KINDS[kind]
+            convert = KINDS[kind]
             try:
                 return [convert(fn()) for fn in fns]
             except Exception as exc:  # noqa: BLE001
@@ -378,7 +399,7 @@ class Component:
         rows = self._variables(what, kind, vrs)
         if isinstance(rows, int):
             return rows
-        convert = _KINDS[kind]
+        convert = KINDS[kind]
         try:
             return [convert(row[4].getter()) for row in rows]
         except Exception as exc:  # noqa: BLE001
@@ -393,49 +414,6 @@ class Component:
     def get_boolean(self, vrs): return self._get("Boolean", vrs)
     def get_string(self, vrs): return self._get("String", vrs)
 
-    # ------------------------------------------------------------------ FMU state
-    def get_fmu_state(self) -> dict | int:
-        try:
-            state = self.slave.fmu_state() if self._safe else self.slave._get_fmu_state()
-        except Exception as exc:  # noqa: BLE001
-            return self._refuse(f"fmi2GetFMUstate failed: {exc}")
-        state[_STATE_KEY] = {"state": self.state, "failure": self.failure, "refused_at": self.refused_at,
-                             "last_successful_time": self.last_successful_time}
-        return state
-
-    def set_fmu_state(self, state: Any) -> int:
-        if not isinstance(state, dict) or _STATE_KEY not in state:
-            return self._refuse("fmi2SetFMUstate: not a state of this FMU")
-        state = dict(state)
-        fmi = state.pop(_STATE_KEY)
-        try:
-            if self._safe:
-                self.slave.restore_fmu_state(state)
-            else:
-                self.slave._set_fmu_state(state)
-        except Exception as exc:  # noqa: BLE001
-            return self._fail("setFMUstate", exc)
-        self.state, self.failure, self.refused_at = fmi["state"], fmi["failure"], fmi["refused_at"]
-        self.last_successful_time = fmi["last_successful_time"]
-        return self._collect()
-
-    def serialize_fmu_state(self, state: Any) -> bytes | int:
-        if not isinstance(state, dict) or _STATE_KEY not in state:
-            return self._refuse("fmi2SerializeFMUstate: not a state of this FMU")
-        try:
-            return json.dumps(state).encode("utf-8")
-        except (TypeError, ValueError) as exc:
-            return self._refuse(f"fmi2SerializeFMUstate failed: {exc}")
-
-    def deserialize_fmu_state(self, data: bytes) -> dict | int:
-        try:
-            state = json.loads(data.decode("utf-8"))
-        except (UnicodeDecodeError, ValueError) as exc:
-            return self._refuse(f"fmi2DeSerializeFMUstate: not a serialised state of this FMU ({exc})")
-        if not isinstance(state, dict) or _STATE_KEY not in state:
-            return self._refuse("fmi2DeSerializeFMUstate: not a serialised state of this FMU")
-        return state
-
     # ------------------------------------------------------------------ status inquiry
     def status_value(self, kind: int, type_name: str) -> tuple | int:
         """fmi2Get<Type>Status: (status, value). fmi2LastSuccessfulTime (2) and fmi2Terminated (3)
@@ -449,3 +427,15 @@ class Component:
         self._say(DISCARD, f"fmi2Get{type_name.capitalize()}Status: status kind {kind} is not available "
                            "(no asynchronous steps)")
         return DISCARD
+
+
+def _locked(method: Callable) -> Callable:
+    def call(self, *args):
+        with _CALLS:
+            return method(self, *args)
+    call.__name__, call.__doc__ = method.__name__, method.__doc__
+    return call
+
+
+for _name in [n for n in dir(Component) if not n.startswith("_") and callable(getattr(Component, n))]:
+    setattr(Component, _name, _locked(getattr(Component, _name)))

@@ -322,11 +322,15 @@ class SafeSlave(Fmi2Slave):
                 SubElement(SubElement(unit_defs, "Unit", name=unit), "BaseUnit", base_unit_attributes(unit))
             position = list(root).index(root.find("CoSimulation")) + 1
             root.insert(position, unit_defs)
+        by_name = {var.name: var for var in self.vars.values()}
         for sv in root.find("ModelVariables"):
+            typed = sv[0]
+            var = by_name.get(sv.get("name"))
+            if typed.tag == "Real" and typed.get("start") is not None and var is not None:
+                typed.set("start", repr(float(var.start)))      # the shortest text that reads back exactly
             meta = self._meta.get(sv.get("name"))
             if meta is None:
                 continue
-            typed = sv[0]
             for key in ("unit", "min", "max"):
                 if meta[key] is not None:
                     typed.set(key, str(meta[key]))

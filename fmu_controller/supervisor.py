@@ -130,7 +130,9 @@ class Supervisor:
     def load(self, d: dict) -> None:
         self.detector.load(d["detector"])
         self.law.load(d["law"])
-        if d.get("thrusters") is not None:
+        if d.get("thrusters") is None:
+            self.thrusters = None            # made after the state was saved: gone with what it learnt since
+        else:
             if self.thrusters is None:
                 self.thrusters = self._make_thrusters()
             self.thrusters.load(d["thrusters"])

@@ -157,6 +157,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
         return fmi2Error;
     }
     in->c.last_time = startTime;
+    in->c.stop_defined = stopTimeDefined != fmi2False;
+    in->c.stop_time = stopTime;
     return fmi2OK;
 }
 
@@ -190,27 +192,53 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 /* ------------------------------------------------------------------ get and set */
 
+/* Where the values of vr[] are read: the instance, or in Initialization Mode, when an output (an
+ * InitialUnknown) is asked for, `trial`: a copy initialised from the values set so far (so the output
+ * equals its value after fmi2ExitInitializationMode). NULL, with the reason logged, when those values
+ * cannot be initialised. */
+static const Instance *source(Instance *in, const char *function, const fmi2ValueReference vr[], size_t nvr,
+                              Instance *trial) {
+    size_t i;
+    int output = 0;
+    if (in->phase != PHASE_INITIALIZATION) return in;
+    for (i = 0; i < nvr; i++)
+        output |= vr[i] < N_VARS && VARS[vr[i]].causality == CAUS_OUTPUT;
+    if (!output) return in;
+    *trial = *in;
+    trial->logger = NULL;     /* its failure is said below, as this call's */
+    if (plant_initialise(trial) != fmi2OK) {
+        log_msg(in, fmi2Error, "%s in Initialization Mode: the outputs cannot be computed from the values set so "
+                "far: %s", function, trial->c.failure);
+        return NULL;
+    }
+    return trial;
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = (Instance *)c, trial;
+    const Instance *from;
     size_t i;
     if (in == NULL || !in_phase(in, "fmi2GetReal", P_INIT | P_STEP | P_TERM)) return fmi2Error;
     if (nvr > 0 && (vr == NULL || value == NULL)) return fmi2Error;
-    for (i = 0; i < nvr; i++) {
+    for (i = 0; i < nvr; i++)
         if (!check_vr(in, "fmi2GetReal", vr[i], VAR_REAL)) return fmi2Error;
-        value[i] = in->c.v[vr[i]];
-    }
+    if ((from = source(in, "fmi2GetReal", vr, nvr, &trial)) == NULL) return fmi2Error;
+    for (i = 0; i < nvr; i++)
+        value[i] = (VARS[vr[i]].causality == CAUS_OUTPUT ? from : in)->c.v[vr[i]];
     return fmi2OK;
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = (Instance *)c, trial;
+    const Instance *from;
     size_t i;
     if (in == NULL || !in_phase(in, "fmi2GetBoolean", P_INIT | P_STEP | P_TERM)) return fmi2Error;
     if (nvr > 0 && (vr == NULL || value == NULL)) return fmi2Error;
-    for (i = 0; i < nvr; i++) {
+    for (i = 0; i < nvr; i++)
         if (!check_vr(in, "fmi2GetBoolean", vr[i], VAR_BOOLEAN)) return fmi2Error;
-        value[i] = in->c.v[vr[i]] != 0.0 ? fmi2True : fmi2False;
-    }
+    if ((from = source(in, "fmi2GetBoolean", vr, nvr, &trial)) == NULL) return fmi2Error;
+    for (i = 0; i < nvr; i++)
+        value[i] = (VARS[vr[i]].causality == CAUS_OUTPUT ? from : in)->c.v[vr[i]] != 0.0 ? fmi2True : fmi2False;
     return fmi2OK;
 }
 
@@ -267,6 +295,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     (void)noSetFMUStatePriorToCurrentPoint;
     if (in == NULL) return fmi2Error;
     if (!in->c.failure[0] && !in_phase(in, "fmi2DoStep", P_STEP)) return fmi2Error;
+    if (in->c.stop_defined && t + h - in->c.stop_time > 1e-9 * fmax(1.0, fabs(in->c.stop_time))) {
+        char rt[40], rh[40], rs[40];   /* fmu_common.fmi2.STOP_TOLERANCE */
+        py_repr(t, rt, sizeof rt); py_repr(h, rh, sizeof rh); py_repr(in->c.stop_time, rs, sizeof rs);
+        log_msg(in, fmi2Error, "fmi2DoStep from t = %s by %s ends past the stop time %s given to "
+                "fmi2SetupExperiment; nothing was done", rt, rh, rs);
+        return fmi2Error;
+    }
     return plant_step(in, t, h);
 }
 
@@ -358,7 +393,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     const Snapshot *snap = (const Snapshot *)state;
     if (in == NULL) return fmi2Error;
     if (snap == NULL || strncmp(snap->tag, MODEL_GUID, sizeof snap->tag) != 0) {
-        log_msg(in, fmi2Error, "fmi2SetFMUstate: not a state of this FMU");
+        log_msg(in, fmi2Error, "fmi2SetFMUstate: not a state of this FMU (another FMU's or build's); nothing changed");
         return fmi2Error;
     }
     if (snap->phase < PHASE_INSTANTIATED || snap->phase > PHASE_TERMINATED) {
@@ -401,8 +436,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     Snapshot *snap;
     if (in == NULL || state == NULL || serializedState == NULL) return fmi2Error;
     if (size != sizeof(Snapshot) || strncmp(((const Snapshot *)serializedState)->tag, MODEL_GUID, 64) != 0) {
-        log_msg(in, fmi2Error, "fmi2DeSerializeFMUstate: %lu bytes that are not a serialized state of this FMU "
-                "(%lu bytes with its GUID)", (unsigned long)size, (unsigned long)sizeof(Snapshot));
+        log_msg(in, fmi2Error, "fmi2DeSerializeFMUstate: %lu bytes that are not a serialized state of this FMU: "
+                "another FMU's or build's, or a truncated one (this FMU's are %lu bytes with its GUID %s); nothing "
+                "changed", (unsigned long)size, (unsigned long)sizeof(Snapshot), MODEL_GUID);
         return fmi2Error;
     }
     snap = (Snapshot *)calloc(1, sizeof *snap);

@@ -34,7 +34,9 @@ typedef struct {            /* everything an FMU state holds */
     double rudder_applied;  /* rudder angle applied over the last step [rad] */
     int latched;            /* stuck-at-current fault holds the rudder at latched_angle */
     double latched_angle;
-    double last_time;       /* end of the last successful step (fmi2LastSuccessfulTime) */
+    double last_time;       /* end of the last successful step (fmi2LastSuccessfulTime); the start time before */
+    int stop_defined;       /* fmi2SetupExperiment's stop time: a step ending past it is refused */
+    double stop_time;
     int refused;            /* the last step (at refused_at) was refused for a bad input */
     double refused_at;
     char failure[FAILURE_LEN];  /* non-empty: the instance failed (latched), steps are refused */

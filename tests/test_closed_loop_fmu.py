@@ -40,10 +40,18 @@ def play(path, system):
 
 
 def _compare(path, system):
+    """Every output at every step bit for bit; at t = 0 all but the plant's forces. The master passes the
+    controller's outputs of Initialization Mode (T3 = Tm, computed there: issue 29) to the plant before it
+    leaves that mode, so the plant's tau at t = 0 holds them; the container initialises its FMUs without
+    that exchange (it warns: "initialized without the values its inputs get from the loop"), so its plant
+    starts from its start values (tau_X 0 N instead of Tm)."""
     ours, master = play(path, system), run_system(system)
     assert len(ours) >= 20
     for column, values in ours.items():
-        assert np.array_equal(values, master[column].to_numpy(dtype=float)), column
+        expected = master[column].to_numpy(dtype=float)
+        first = 0 if not column.startswith("plant.tau_") else 1
+        assert np.array_equal(values[first:], expected[first:]), column
+    assert master["plant.tau_X"].iloc[0] == master["controller.T3"].iloc[0] > 0 == ours["plant.tau_X"][0]
 
 
 @pytest.mark.slow

@@ -35,7 +35,8 @@ def small(tmp_path_factory):
     path = tmp / "small.toml"
     path.write_text(textwrap.dedent(SMALL))
     spec = sweep_spec.load_spec(path)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
+                      scheduler_kwargs={"dashboard": False}) as cluster, \
             Client(cluster) as client:
         result = runner.run_sweep(spec, tmp / "out", client=client, progress=False)
     return spec, result

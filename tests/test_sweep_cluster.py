@@ -68,7 +68,8 @@ def bounded(fn, timeout_s: float):
 @pytest.fixture
 def cluster():
     from distributed import Client, LocalCluster
-    c = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
+    c = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
+                     scheduler_kwargs={"dashboard": False})   # as cosim.sweep: no warning when 8787 is taken
     client = Client(c)
     yield c, client
     client.close()
@@ -103,7 +104,7 @@ def test_a_worker_that_cannot_import_cosim_is_named_and_nothing_is_submitted(fmu
 
 def test_a_scheduler_without_workers_is_reported_within_the_timeout(tmp_path):
     from distributed import LocalCluster
-    empty = LocalCluster(n_workers=0, processes=True, dashboard_address=None)
+    empty = LocalCluster(n_workers=0, processes=True, dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False})
     try:
         finished, result = bounded(lambda: runner.run_sweep(spec_file(tmp_path, "case1"), tmp_path / "out",
                                                            scheduler=empty.scheduler_address, progress=False,

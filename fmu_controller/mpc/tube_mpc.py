@@ -478,6 +478,8 @@ class TubeMPC:
         self.fallbacks = d["fallbacks"]
         for spec in d.get("mode_specs", {}).values():
             self.mode(tuple(spec["inputs"]), tuple(spec["eff"]))
+        self.modes = {k: v for k, v in self.modes.items() if k in d["plans"]}   # not those made since the save
+        self._selections.clear()
         self.sat_errors.clear()
         self.sat_errors.extend(d.get("sat_errors", []))
         self.last_mode = d.get("last_mode", "healthy")
@@ -490,8 +492,6 @@ class TubeMPC:
         self._target_key = None if d.get("target_key") is None else tuple(d["target_key"])
         self._relin_deferred = bool(d.get("relin_deferred", False))
         for k, v in self.modes.items():
-            if k not in d["plans"]:
-                continue
             v.plan = None if d["plans"][k] is None else np.array(d["plans"][k])
             v.z_nominal_next = None if d["znext"][k] is None else np.array(d["znext"][k])
             key = d["linearised_at"][k]
