@@ -268,15 +268,20 @@ def loop(plant: Host, controller: Host, n: int) -> list[list[float]]:
     return out
 
 
-def test_four_closed_loops_in_four_threads_equal_the_same_loops_one_after_the_other(fmus):
+@pytest.mark.parametrize("plant_name, controller_name, rounds", [("AUVPlant", "FTMPC", 20),
+                                                                  ("AUVPlantNative", "BFTC", 5)])
+def test_four_closed_loops_in_four_threads_equal_the_same_loops_one_after_the_other(fmus, plant_name,
+                                                                                     controller_name, rounds):
     """Issue 29's done-when: four FTMPC/AUVPlant loops stepped from four threads, 20 times in a row, with no
     crash and every output bit-identical to the sequential runs (before: a segmentation fault in one of two
-    tries, or outputs 1.3e-6 apart from step 3 on)."""
+    tries, or outputs 1.3e-6 apart from step 3 on); BFTC with the native plant too."""
+    if plant_name not in fmus:
+        pytest.skip(f"{plant_name}.fmu was not built (no C compiler)")
     n = 60
-    pairs = [(Host(fmus["AUVPlant"]), Host(fmus["FTMPC"])) for _ in range(4)]
-    for i, (plant, controller) in enumerate(pairs):        # each loop its own vehicle and horizon
+    pairs = [(Host(fmus[plant_name]), Host(fmus[controller_name])) for _ in range(4)]
+    for i, (plant, controller) in enumerate(pairs):        # each loop its own vehicle and controller
         initialise(plant, {"psi0": 0.1 * i})
-        initialise(controller, {"horizon": 10 + 5 * i})
+        initialise(controller, {"horizon": 10 + 5 * i} if controller_name == "FTMPC" else {"Tm": 40.0 + 10 * i})
     states = [(serialise(p), serialise(c)) for p, c in pairs]
 
     def restart(i):
@@ -288,7 +293,7 @@ def test_four_closed_loops_in_four_threads_equal_the_same_loops_one_after_the_ot
         restart(i)
         sequential.append(loop(*pairs[i], n))
     try:
-        for _ in range(20):
+        for _ in range(rounds):
             got: list = [None] * 4
             errors: list = []
 
