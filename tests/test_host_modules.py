@@ -16,10 +16,10 @@ import shutil
 import subprocess
 import sys
 import textwrap
-import zipfile
 from pathlib import Path
 
 import pytest
+from patched_fmus import heavier_plant
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -60,19 +60,6 @@ def run_host(code: str, tmp_path: Path, timeout: float = 600, **env) -> dict:
                           cwd=tmp_path, env={**os.environ, **env})
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-4000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
-
-
-def heavier_plant(src: Path, dest: Path) -> Path:
-    """A copy of AUVPlant.fmu whose bundled Table 1 has twice the mass m (another build's code, same GUID)."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "resources/auv_model/parameters.py":
-                patched = data.replace(b'_p(30.5, "kg"', b'_p(61.0, "kg"')
-                assert patched != data
-                data = patched
-            zout.writestr(item, data)
-    return dest
 
 
 def test_after_an_fmu_was_freed_and_its_folder_deleted_the_host_imports_and_builds_every_fmu(fmus, tmp_path):

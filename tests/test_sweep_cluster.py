@@ -6,13 +6,13 @@ import sys
 import textwrap
 import threading
 import time
-import zipfile
 from pathlib import Path
 
 import pytest
 
 from cosim import COSIM_DIR
 from cosim.studies.sweep import cluster as sweep_cluster, runner
+from patched_fmus import heavier_plant
 
 pytestmark = pytest.mark.xdist_group("sweep")   # one local cluster at a time on a 2-core machine
 
@@ -121,19 +121,6 @@ def test_the_check_passes_on_a_local_cluster_and_reports_each_worker(cluster):
     assert len(reports) == 1
     (report,) = reports.values()
     assert report["missing"] == [] and report["code"]
-
-
-def heavier_plant(src: Path, dest: Path) -> Path:
-    """A copy of AUVPlant.fmu whose bundled model has twice the mass (a rebuilt FMU with other code)."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "resources/auv_model/parameters.py":
-                patched = data.replace(b'_p(30.5, "kg"', b'_p(61.0, "kg"')
-                assert patched != data
-                data = patched
-            zout.writestr(item, data)
-    return dest
 
 
 def test_a_long_lived_worker_runs_the_build_it_is_shipped_not_the_one_it_loaded_first(fmus, cluster, tmp_path):
