@@ -134,9 +134,10 @@ class SafeSlave(Fmi2Slave):
     def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: Optional[str] = None, debug=None):  # noqa: ARG002
         """pythonfmu's ``log`` with every ``%`` doubled.
 
-        FMI 2.0 defines the logger's message as a printf *format*. pythonfmu's binary (win64) hands
-        the text over as the format, so a ``%s`` in a message (a parameter value, a URL-encoded path)
-        made hosts read arguments that were never passed: hence the doubling. Our binary passes the
+        FMI 2.0 defines the logger's message as a printf *format*. pythonfmu's own binary (still in an
+        FMU built with ``build_script(own_binary=False)``, the speed study's comparison) hands the text
+        over as the format, so a ``%s`` in a message (a parameter value, a URL-encoded path) made hosts
+        read arguments that were never passed: hence the doubling. Our binary passes the
         text as the argument of ``"%s"``, and ``fmu_common.fmi2`` undoes the doubling first.
         """
         super().log(str(msg).replace("%", "%%"), status, category)
@@ -274,7 +275,7 @@ class SafeSlave(Fmi2Slave):
         return None
 
     # ----------------------------------------------------------------- pythonfmu 0.7's callbacks
-    # Only pythonfmu's own binary calls these (the win64 binary, unverified; docs/hosting.md): it has
+    # Only pythonfmu's own binary calls these (build_script(own_binary=False); docs/hosting.md): it has
     # no way to answer fmi2Error, so a failure is logged, latched, and every later step refused.
     def _latch(self, where: str, exc: BaseException) -> None:
         self._failure = f"{where} failed: {exc}"

@@ -1,7 +1,8 @@
 """The project's FMUs: where they land (``build/``, or ``$COSIM_BUILD_DIR``) and how they are built.
 
-pythonfmu's builder writes each FMU (resources, model description); its linux64 binary is then
-replaced by the project's own (``cosim.fmus.binary``, source ``fmu_common/native/fmi2_python.c``).
+pythonfmu's builder writes each FMU (resources, model description); its linux64 and win64 binaries
+are then replaced by the project's own (``cosim.fmus.binary``, source ``fmu_common/native/fmi2_python.c``;
+no win64 binary without MinGW-w64).
 ``AUVPlantNative`` is C with no Python in it, built by :mod:`cosim.fmus.native`.
 pythonfmu's builder imports the FMU's script in this process and inserts folders into ``sys.path``;
 ``build_one`` puts ``sys.path`` back as it was afterwards.
@@ -16,6 +17,7 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -56,11 +58,11 @@ def shown(path: Path) -> str:
 
 
 def source_files() -> list[Path]:
-    """Every file an FMU bundles (the same set for all FMUs)."""
+    """Every file an FMU bundles (the same set for all FMUs), and the binaries' source and build module."""
     files = []
     for package in BUNDLED_PACKAGES:
         files += [f for f in (ROOT / package).rglob("*.py") if "__pycache__" not in f.parts]
-    return sorted(files + [binary.SOURCE])
+    return sorted(files + [binary.SOURCE, Path(binary.__file__)])
 
 
 def is_stale(spec: FmuSpec) -> bool:
@@ -71,7 +73,12 @@ def is_stale(spec: FmuSpec) -> bool:
     if not spec.path.exists():
         return True
     built = spec.path.stat().st_mtime
-    return any(f.stat().st_mtime > built for f in source_files())
+    if any(f.stat().st_mtime > built for f in source_files()):
+        return True
+    if binary.mingw_compiler() is not None:      # built without MinGW, which is there now
+        with zipfile.ZipFile(spec.path) as z:
+            return not any(n.startswith("binaries/win64/") for n in z.namelist())
+    return False
 
 
 def build_one(spec: FmuSpec) -> Optional[Path]:
@@ -100,6 +107,7 @@ def build_script(script: Path, dest: Path, project_files=(), own_binary: bool = 
     if own_binary and ROOT / "fmu_common" not in project_files:   # the binary's Python half, fmu_common.fmi2
         project_files.append(ROOT / "fmu_common")
     so = binary.linux_binary(BUILD_DIR / ".binary") if own_binary else None
+    dll = binary.win64_binary(BUILD_DIR / ".binary") if own_binary else None
     saved_path = list(sys.path)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
@@ -108,7 +116,7 @@ def build_script(script: Path, dest: Path, project_files=(), own_binary: bool = 
             out = Path(tmp) / dest.name
             FmuBuilder.build_FMU(script, dest=out, project_files=project_files, **options)
             if so is not None:
-                binary.replace_binary(out, so)
+                binary.replace_binary(out, so, dll)
             os.replace(out, dest)
     finally:
         sys.path[:] = saved_path
@@ -138,7 +146,8 @@ def ensure_built(names=None, force: bool = False, quiet: bool = True) -> dict[st
                     print(f"skipped {shown(spec.path)}: {LAST_SKIP}")
                 continue
             if not quiet:
-                print(f"built {shown(spec.path)}")
+                note = f" ({binary.NO_WIN64})" if spec.script is not None and binary.mingw_compiler() is None else ""
+                print(f"built {shown(spec.path)}{note}")
         elif not quiet:
             print(f"up to date {shown(spec.path)}")
         paths[name] = spec.path

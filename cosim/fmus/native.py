@@ -30,6 +30,7 @@ from xml.dom.minidom import parseString
 from xml.etree.ElementTree import SubElement, tostring
 
 from cosim import ROOT
+from cosim.fmus.binary import mingw_compiler
 
 NAME = "AUVPlantNative"
 TEMPLATES = ROOT / "fmu_native"
@@ -53,9 +54,6 @@ def c_compiler() -> Optional[str]:
     return None
 
 
-def mingw_compiler() -> Optional[str]:
-    """MinGW-w64's cross compiler for win64, or None (Debian: ``apt-get install gcc-mingw-w64-x86-64``)."""
-    return shutil.which("x86_64-w64-mingw32-gcc")
 
 
 def source_files() -> list[Path]:
