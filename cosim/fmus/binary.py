@@ -80,13 +80,15 @@ def compile_command(out: Path) -> list[str]:
                  "-ldl", "-lpthread", "-lm"]
 
 
-def win64_command(out: Path, compiler: str = MINGW) -> list[str]:
+def win64_command(out: Path) -> list[str]:
     """MinGW's command for the win64 DLL: for this interpreter's CPython version, no Python headers, no
-    libpython; the C runtime's helpers linked in (``-static-libgcc``: KERNEL32.dll and msvcrt.dll only)."""
+    libpython; the C runtime's helpers linked in (``-static-libgcc``: KERNEL32.dll and msvcrt.dll only);
+    stripped, with no time stamp and a fixed image base, so the same source gives the same bytes."""
     major, minor = sys.version_info[:2]
-    return [compiler, "-shared", "-O2", "-std=gnu11", "-Wall", "-Wno-unused-parameter",
+    return [MINGW, "-shared", "-O2", "-std=gnu11", "-Wall", "-Wno-unused-parameter",
             f"-DFMI2_PYTHON_MAJOR={major}", f"-DFMI2_PYTHON_MINOR={minor}", f"-I{fmi_headers()}",
-            str(SOURCE), "-o", str(out), "-static-libgcc", "-s"]
+            str(SOURCE), "-o", str(out), "-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
+            "-Wl,--disable-auto-image-base"]
 
 
 def _cached(cache_dir: Path, command, suffix: str) -> Path:
@@ -117,10 +119,9 @@ def linux_binary(cache_dir: Path) -> Path:
 
 def win64_binary(cache_dir: Path) -> Optional[Path]:
     """The win64 DLL for this interpreter's CPython version, or None without MinGW (:data:`NO_WIN64`)."""
-    compiler = mingw_compiler()
-    if compiler is None:
+    if mingw_compiler() is None:
         return None
-    return _cached(cache_dir, lambda out: win64_command(out, compiler), ".dll")
+    return _cached(cache_dir, win64_command, ".dll")
 
 
 def replace_binary(fmu: Path, binary: Path, win64: Optional[Path] = None) -> None:
