@@ -9,11 +9,19 @@ from several threads give the same results as one after the other.
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import subprocess
 import threading
+import zipfile
 from ctypes import byref, c_double, c_size_t, c_void_p, create_string_buffer
+from pathlib import Path
 
 import pytest
+from fmpy import read_model_description
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Real
+
+from cosim.fmus import native
 
 from test_fmi_conformance import ERROR, NAMES, OK, Host
 
@@ -313,3 +321,33 @@ def test_four_closed_loops_in_four_threads_equal_the_same_loops_one_after_the_ot
     finally:
         for p, c in pairs:
             p.close(); c.close()
+
+
+# ------------------------------------------------------------------ the native plant in a C host
+NATIVE_HOST = Path(__file__).with_name("native_conformance_host.c")
+
+
+@pytest.mark.parametrize("platform", ["linux64", "win64"])
+def test_the_native_plant_passes_the_same_checks_in_a_c_host_without_python(fmus, tmp_path, platform):
+    """Initialization Mode outputs, the start time as last successful time, the stop time, a state of an
+    instance with other parameters into another, a truncated state: in a C host (and under Wine)."""
+    if "AUVPlantNative" not in fmus:
+        pytest.skip("AUVPlantNative.fmu was not built (no C compiler)")
+    compiler, runner = ((native.c_compiler(), []) if platform == "linux64" else
+                        (shutil.which("x86_64-w64-mingw32-gcc"), [shutil.which("wine")]))
+    if compiler is None or None in runner:
+        pytest.skip("MinGW-w64 or Wine is not installed (.ci/run installs them)")
+    folder = tmp_path / "fmu"
+    with zipfile.ZipFile(fmus["AUVPlantNative"]) as zf:
+        zf.extractall(folder)
+    md = read_model_description(str(fmus["AUVPlantNative"]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    host = tmp_path / ("host" if platform == "linux64" else "host.exe")
+    subprocess.run([compiler, str(NATIVE_HOST), "-I", str(folder / "sources"), "-o", str(host)]
+                   + (["-ldl"] if platform == "linux64" else []), check=True, capture_output=True)
+    binary = next((folder / "binaries" / platform).iterdir())
+    done = subprocess.run(runner + [str(host), str(binary), md.guid] + [str(vr[n]) for n in ("m", "psi0", "psi", "T3", "u")],
+                          capture_output=True, text=True, timeout=120, env={**os.environ, "WINEDEBUG": "-all"})
+    checks = [line for line in done.stdout.splitlines() if line.startswith("CHECK")]
+    assert done.returncode == 0 and len(checks) == 6 and all(c.endswith(" ok") for c in checks), \
+        done.stdout + done.stderr[-2000:]
