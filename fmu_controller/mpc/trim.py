@@ -29,7 +29,7 @@ from auv_model.parameters import AUVParameters, TABLE1
 from fmu_controller.signals import FaultInfo
 
 __all__ = ["DEAD_EFFECTIVENESS", "INPUT_NAMES", "V_MAX", "Target", "SteadyStateTarget", "steady_state_target",
-           "usable_inputs", "default_weights"]
+           "usable_inputs", "default_weights", "trim_functions"]
 
 DEAD_EFFECTIVENESS = 0.01
 """A thruster whose known effectiveness is below this is dead: not optimised, not usable in a trim, commanded 0."""
@@ -242,6 +242,13 @@ def _solver(p: AUVParameters) -> _Solver:
         _SOLVERS[key] = _Solver(p)
     _LAST[:] = [p, _SOLVERS[key]]
     return _SOLVERS[key]
+
+
+def trim_functions(p: AUVParameters = TABLE1) -> dict[str, ca.Function]:
+    """The CasADi Functions a trim evaluates with parameters ``p`` (the very objects ``steady_state_target``
+    calls): ``"rows"`` and the DAQP QPs ``(n, rows)`` of ``_Solver.qp``, for code generation."""
+    solver = _solver(p)
+    return {"rows": solver.rows.f, **{key: qp.f for key, qp in solver.qps.items()}}
 
 
 def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInfo(), p: AUVParameters = TABLE1,

@@ -1,0 +1,165 @@
+"""Every CasADi Function the Python FTMPC evaluates in a sample, generated as one C library.
+
+One source for the numerics: the Functions are taken from a Python law made with the build options
+(:func:`make_supervisor`: ``Supervisor(TubeMPC(settings))`` as FTMPC.fmu makes it), the very objects its
+buffers evaluate, and handed to ``casadi.CodeGenerator``; nothing of the model is re-derived here. Each
+is exported under a name of its own (a thin MX wrapper: the law's Functions share names such as "prep"
+between modes). The exported functions (:func:`collect`):
+
+* ``F_lat_jac``: the RK4 lateral model and its Jacobians (re-linearisation, ``LateralModel.F_jac``);
+* per mode (input set at full effectiveness, e.g. ``healthy``, ``fault``, ``T2_delta_R``): ``prep_<mode>``
+  and ``post_<mode>`` of its kernel (delay prediction, affine term, QP data; ancillary law), and
+  ``tube_<mode>`` (no inputs: K, P, the tightened bounds, the S_K box, the terminal box, R_Theta, the
+  hardware bounds of the inputs: what the sample's control flow reads of the mode);
+* per input count m: ``qp_<m>`` (the mode's DAQP conic), ``lift_<m>`` (the lifted maps X, L of eq. 21) and
+  ``condense_<m>`` (the QP's matrices, :mod:`.condensing`);
+* ``force_map`` (B_tau(u), eq. 5), ``trim_rows`` and ``trim_qp_<n>_<rows>`` (``trim.trim_functions``),
+  ``d_inst`` (the disturbance observer's one-step force residual) and ``eff_rls`` (the thruster
+  estimator's RLS step).
+
+What is fixed at build time (:class:`BuildOptions`): the horizon N, the move blocking and the actuator set
+(they fix every matrix's size and which modes exist), and, because the kernels' prep/post hold the tube's
+quantities as constants, every other MPC setting at its default (docs/native_ftmpc.md, open questions).
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from auv_model.parameters import TABLE1
+from cosim.fmus.native_ftmpc.condensing import condense_function, force_map_function
+from fmu_controller.mpc.trim import trim_functions
+from fmu_controller.mpc.tube_mpc import TubeMPC
+from fmu_controller.settings import ACTUATOR_SETS, MPCSettings
+from fmu_controller.signals import FaultInfo
+from fmu_controller.supervisor import Supervisor
+
+__all__ = ["BuildOptions", "Exported", "make_supervisor", "collect", "generate", "LIBRARY"]
+
+LIBRARY = "ftmpc_numerics"
+"""Base name of the generated C file and header."""
+_DEFAULTS = {f.name: f.default for f in fields(MPCSettings)}
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """The structure of the problem fixed when the library is built (the defaults: FTMPC.fmu's)."""
+
+    horizon: int = _DEFAULTS["horizon"]
+    """prediction horizon N (steps)"""
+    moves: int = _DEFAULTS["moves"]
+    """free input moves over the horizon (move blocking, each held ceil(N / moves) steps)"""
+    actuators: str = _DEFAULTS["actuators"]
+    """what is optimised while the rudder is healthy: one of ``ACTUATOR_SETS``"""
+
+    def __post_init__(self):
+        if self.actuators not in ACTUATOR_SETS:
+            raise ValueError(f"actuators = {self.actuators!r}; use one of {', '.join(ACTUATOR_SETS)}")
+
+    def settings(self) -> MPCSettings:
+        return MPCSettings(horizon=self.horizon, moves=self.moves, actuators=self.actuators)
+
+
+@dataclass
+class Exported:
+    """One exported C function: its name, the Function generated, and the law's Functions it stands for
+    (several modes' conics of one size are one ``qp_<m>``)."""
+
+    name: str
+    fn: ca.Function
+    sources: list = field(default_factory=list)
+
+
+def make_supervisor(options: BuildOptions = BuildOptions()) -> Supervisor:
+    """The Python law of these options as FTMPC.fmu makes it (its thruster estimator made up front)."""
+    law = TubeMPC(options.settings(), TABLE1)
+    supervisor = Supervisor(law, "detect", True)
+    supervisor.thrusters = supervisor._make_thrusters()
+    return supervisor
+
+
+def c_name(mode_name: str) -> str:
+    """A mode's name as a C identifier: "T2+delta_R" -> "T2_delta_R"."""
+    return re.sub(r"[^0-9A-Za-z_]", "_", mode_name)
+
+
+def reachable_input_sets(law: TubeMPC) -> list[tuple[int, ...]]:
+    """The optimised input sets the law selects for any rudder state and dead/healthy thrusters (those with
+    an input: with none the law answers status 2 without a QP)."""
+    found = []
+    for stuck in (False, True):
+        for e1 in (1.0, 0.0):
+            for e2 in (1.0, 0.0):
+                inputs, _ = law.select(FaultInfo(stuck, 0.0, e1, e2))
+                if inputs and inputs not in found:
+                    found.append(inputs)
+    return found
+
+
+def _renamed(name: str, fn: ca.Function) -> ca.Function:
+    """``fn`` exported as ``name`` (an MX function calling it), with its port names."""
+    ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+    return ca.Function(name, ins, fn.call(ins), fn.name_in(), fn.name_out())
+
+
+def _tube_function(name: str, mode, p) -> ca.Function:
+    """The tube's quantities of one mode as a Function of no inputs."""
+    t = mode.tube
+    hw_lo, hw_hi = np.array(p.Theta_min)[list(mode.inputs)], np.array(p.Theta_max)[list(mode.inputs)]
+    outs = {"K": t.K, "P": t.P, "lb": t.lb, "ub": t.ub, "s_bar": t.s_bar, "terminal_box": t.terminal_box,
+            "R_Theta": mode.R_Theta, "hw_lb": hw_lo, "hw_ub": hw_hi}
+    return ca.Function(name, [], [ca.DM(np.atleast_1d(v)) for v in outs.values()], [], list(outs))
+
+
+def collect(supervisor: Supervisor) -> list[Exported]:
+    """The exported functions of this supervisor's law (its modes of every reachable input set built)."""
+    law: TubeMPC = supervisor.law
+    s = law.s
+    out = [Exported("F_lat_jac", _renamed("F_lat_jac", law.lateral.F_jac), [law.lateral.F_jac])]
+    by_m: dict[int, Exported] = {}
+    for inputs in reachable_input_sets(law):
+        mode = law.mode(inputs, (1.0,) * len(inputs))
+        name = c_name(law.mode_name(inputs, (1.0,) * len(inputs)))
+        if mode.tube is None:
+            raise RuntimeError(f"mode {name}: {mode.reason}")
+        k = mode.kernel
+        out.append(Exported(f"prep_{name}", _renamed(f"prep_{name}", k.prep.f), [k.prep.f]))
+        out.append(Exported(f"post_{name}", _renamed(f"post_{name}", k.post.f), [k.post.f]))
+        out.append(Exported(f"tube_{name}", _tube_function(f"tube_{name}", mode, law.p)))
+        m = len(inputs)
+        if m in by_m:
+            by_m[m].sources.append(k.qp.f)
+            continue
+        by_m[m] = Exported(f"qp_{m}", _renamed(f"qp_{m}", k.qp.f), [k.qp.f])
+        out.append(by_m[m])
+        out.append(Exported(f"lift_{m}", _renamed(f"lift_{m}", k.lift.f), [k.lift.f]))
+        out.append(Exported(f"condense_{m}", condense_function(k.lift.f, k.N, m, k.steps_per_move,
+                                                               s.rho_terminal, f"condense_{m}")))
+    out.append(Exported("force_map", force_map_function(law.p)))
+    trim = trim_functions(law.p)
+    out.append(Exported("trim_rows", _renamed("trim_rows", trim["rows"]), [trim["rows"]]))
+    for key in sorted(k for k in trim if k != "rows"):
+        n, rows = key
+        out.append(Exported(f"trim_qp_{n}_{rows}", _renamed(f"trim_qp_{n}_{rows}", trim[key]), [trim[key]]))
+    if law.estimator is not None:
+        d_inst = law.estimator.residual._res.f       # ForceResidual's one-step residual (the observer's)
+        out.append(Exported("d_inst", _renamed("d_inst", d_inst), [d_inst]))
+    rls = supervisor.thrusters._step.f               # EffectivenessEstimator's RLS step
+    out.append(Exported("eff_rls", _renamed("eff_rls", rls), [rls]))
+    return out
+
+
+def generate(folder: Path, options: BuildOptions = BuildOptions(), supervisor: Supervisor | None = None
+             ) -> list[Exported]:
+    """Write ``ftmpc_numerics.c`` and ``.h`` into ``folder``; returns what they export."""
+    folder.mkdir(parents=True, exist_ok=True)
+    exported = collect(supervisor or make_supervisor(options))
+    generator = ca.CodeGenerator(f"{LIBRARY}.c", {"with_header": True})
+    for e in exported:
+        generator.add(e.fn)
+    generator.generate(str(folder) + "/")
+    return exported

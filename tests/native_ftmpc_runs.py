@@ -1,0 +1,103 @@
+"""Closed-loop inputs of every CasADi Function the Python FTMPC evaluates, recorded for the generated C.
+
+:func:`recorded_calls` runs a supervisor (``cosim.fmus.native_ftmpc.codegen.make_supervisor``) in the
+closed loop of ``cosim.studies.closed_loop`` with every ``BufferedFunction`` evaluation recorded (its
+inputs and the outputs the Python CasADi Function gave), and maps each call to the exported C function
+that stands for its Function. Two legs: case 1 (rudder stuck at 15 deg at 1.5 s, eq. 38's disturbance,
+the default offset-free law, detected fault information), then a dead T1 with the rudder stuck (oracle),
+which takes the law into the one-thruster mode.
+
+``python -m tests.native_ftmpc_runs [DIR]`` builds the library and the C driver into DIR (default a
+temporary folder) and prints the generated code's size, the compile times and each function's time per
+call in the C driver on a recorded input (docs/native_ftmpc.md, Measured).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+from collections import defaultdict
+from contextlib import contextmanager
+from pathlib import Path
+
+from auv_model.compiled import BufferedFunction
+from auv_model.disturbance import EQ38
+from cosim.fmus.native_ftmpc.codegen import collect, generate, make_supervisor
+from cosim.studies.closed_loop import ActuatorFault, StuckRudder, run
+from fmu_plant.plant import AUVPlantModel
+
+T_M = 50.0
+
+
+@contextmanager
+def recording():
+    """{id(casadi Function): [(inputs, outputs or None when it raised)]} of every buffered evaluation."""
+    calls: dict = defaultdict(list)
+    original = BufferedFunction.__call__
+
+    def call(self):
+        args = [a.copy() for a in self.args]
+        try:
+            original(self)
+        except RuntimeError:
+            calls[id(self.f)].append((args, None))
+            raise
+        calls[id(self.f)].append((args, [r.copy() for r in self.res]))
+
+    BufferedFunction.__call__ = call
+    try:
+        yield calls
+    finally:
+        BufferedFunction.__call__ = original
+
+
+def recorded_calls(stop: float = 2.5) -> dict[str, list]:
+    """{exported name: [(inputs, Python outputs or None)]} from the two closed-loop legs."""
+    by_name: dict[str, list] = defaultdict(list)
+    legs = [("detect", StuckRudder(1.5, math.radians(15.0))),
+            ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.0))]
+    for fault_info, fault in legs:
+        supervisor = make_supervisor()
+        supervisor.fault_info = fault_info
+        names = {id(src): e.name for e in collect(supervisor) for src in e.sources}
+        with recording() as calls:
+            run(supervisor, AUVPlantModel(disturbance=EQ38), stop, T_M, lambda s: 0.0, fault)
+        for key, got in calls.items():
+            if key in names:
+                by_name[names[key]] += got
+    return dict(by_name)
+
+
+def main(argv: list[str]) -> None:
+    import time
+    import numpy as np
+    from cosim.fmus.native import c_compiler, mingw_compiler
+    from cosim.fmus.native_ftmpc.build import compile_c, compile_driver, driver_source, run_driver
+
+    folder = Path(argv[0]) if argv else Path(tempfile.mkdtemp(prefix="native-ftmpc-"))
+    start = time.perf_counter()
+    exported = generate(folder)
+    print(f"generated in {time.perf_counter() - start:.1f} s: {(folder / 'ftmpc_numerics.c').stat().st_size} bytes of C, "
+          f"{len(exported)} functions")
+    (folder / "driver.c").write_text(driver_source(exported))
+    so = folder / "libftmpc_numerics.so"
+    print(f"gcc -O2 shared library: {compile_c(folder, so, c_compiler()):.1f} s, {so.stat().st_size} bytes")
+    exe = folder / "driver"
+    compile_driver(folder, exe, c_compiler(), so)
+    if mingw_compiler():
+        dll = folder / "ftmpc_numerics.dll"
+        t = compile_c(folder, dll, mingw_compiler(), windows=True)
+        print(f"x86_64-w64-mingw32-gcc -O2 dll: {t:.1f} s, {dll.stat().st_size} bytes")
+    calls = recorded_calls()
+    print(f"{'function':<18} {'recorded calls':>14} {'ns per call (median input)':>28}")
+    for e in exported:
+        got = calls.get(e.name)
+        values = got[len(got) // 2][0] if got else [np.zeros(e.fn.nnz_in(i)) for i in range(e.fn.n_in())]
+        if e.name.startswith("condense") or e.name.startswith("tube"):
+            values = [np.eye(e.fn.size1_in(i), e.fn.size2_in(i)) for i in range(e.fn.n_in())]
+        _, ns, _ = run_driver(exe, e, values, reps=200)
+        print(f"{e.name:<18} {len(got) if got else 0:>14} {ns:>28.0f}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

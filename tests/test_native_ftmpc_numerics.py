@@ -1,0 +1,243 @@
+"""The generated FTMPC numerics (cosim.fmus.native_ftmpc) against the Python law's CasADi Functions.
+
+The library is generated from the Python law of the default build options, compiled with gcc -O2 and
+loaded with ctypes; every exported function is evaluated on the inputs the Python law gave its Function in
+a closed loop (tests/native_ftmpc_runs.py: case 1 with detection, then a dead T1 with the rudder stuck)
+and on random inputs, and compared with the Python result: the algebra to 1e-12 (relative to the
+output's scale), the QPs' solutions to 1e-9 (the same DAQP algorithm on the same data). The win64 DLL
+(MinGW-w64) is run under Wine by the C driver.
+"""
+from __future__ import annotations
+
+import ctypes
+import filecmp
+import shutil
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from cosim.fmus.native import c_compiler, mingw_compiler
+from cosim.fmus.native_ftmpc.build import DAQP, LoadedFunction, compile_c, compile_driver, driver_source, run_driver
+from cosim.fmus.native_ftmpc.codegen import BuildOptions, collect, generate, make_supervisor
+from fmu_controller.mpc.tube_mpc import TubeMPC
+from tests.native_ftmpc_runs import recorded_calls
+
+pytestmark = pytest.mark.xdist_group("native_ftmpc")
+
+ALGEBRA_TOL = 1e-12
+QP_TOL = 1e-9
+
+
+def _is_qp(name: str) -> bool:
+    return name.startswith("qp_") or name.startswith("trim_qp_")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """(folder, exported, {name: LoadedFunction}) of the library of the default build options."""
+    compiler = c_compiler()
+    if compiler is None:
+        pytest.skip("no C compiler (cc, gcc or $CC): the generated FTMPC numerics cannot be compiled")
+    folder = tmp_path_factory.mktemp("native_ftmpc")
+    exported = generate(folder)
+    lib_path = folder / "libftmpc_numerics.so"
+    compile_c(folder, lib_path, compiler)
+    lib = ctypes.CDLL(str(lib_path))
+    return folder, exported, {e.name: LoadedFunction(lib, e) for e in exported}
+
+
+@pytest.fixture(scope="module")
+def calls():
+    return recorded_calls()
+
+
+def _rel_err(got: list[np.ndarray], want: list[np.ndarray]) -> float:
+    """Largest |got - want| over the outputs, each relative to max(1, its largest finite |want|); equal
+    entries (the bounds' infinities, NaN on both sides) count 0, a NaN or an infinity on one side only inf."""
+    err = 0.0
+    for g, w in zip(got, want):
+        assert g.shape == w.shape
+        if w.size:
+            with np.errstate(invalid="ignore"):
+                d = np.where((g == w) | (np.isnan(g) & np.isnan(w)), 0.0, np.abs(g - w))
+            d[np.isnan(d)] = np.inf
+            finite = np.abs(w[np.isfinite(w)])
+            err = max(err, float(np.max(d)) / max(1.0, float(finite.max()) if finite.size else 1.0))
+    return err
+
+
+def _python(fn: ca.Function, values) -> list[np.ndarray]:
+    """``fn`` evaluated by CasADi in Python on flat column-major values."""
+    args = [ca.reshape(ca.DM(np.asarray(v, dtype=float)), fn.size1_in(i), fn.size2_in(i)) for i, v in enumerate(values)]
+    return [np.array(o).ravel(order="F") for o in fn.call(args)]
+
+
+def test_the_daqp_headers_are_the_ones_casadi_ships():
+    """DAQP 0.5.1's headers (third_party/daqp) are byte for byte those of the casadi wheel's plugin."""
+    shipped = Path(ca.__file__).parent / "include" / "daqp"
+    if not shipped.is_dir():
+        pytest.skip(f"this casadi has no DAQP headers in {shipped}")
+    ours = DAQP / "include" / "daqp"
+    names = sorted(p.name for p in ours.glob("*.h"))
+    assert names and all(filecmp.cmp(ours / n, shipped / n, shallow=False) for n in names)
+
+
+def test_every_function_the_closed_loop_evaluates_is_exported(built, calls):
+    _, exported, _ = built
+    names = {e.name for e in exported}
+    assert set(calls) <= names
+    # the loop reaches three input counts, the QPs of all of them, the trim and both estimators
+    for name in ("F_lat_jac", "prep_healthy", "prep_fault", "prep_T2", "qp_1", "qp_2", "qp_3", "lift_3",
+                 "trim_rows", "trim_qp_4_2", "d_inst", "eff_rls"):
+        assert len(calls.get(name, ())) > 0, name
+
+
+def test_the_generated_algebra_matches_the_python_functions_on_closed_loop_inputs(built, calls):
+    _, _, loaded = built
+    worst = {}
+    for name, got in calls.items():
+        if _is_qp(name):
+            continue
+        f = loaded[name]
+        worst[name] = max(_rel_err(f(*args), res) for args, res in got)
+        assert f.status == 0
+    assert worst and max(worst.values()) <= ALGEBRA_TOL, worst
+
+
+def _random_inputs(fn: ca.Function, rng) -> list[np.ndarray]:
+    """Every input N(0, 0.5^2): speeds, angles, forces and matrices where the model stays finite."""
+    return [0.5 * rng.normal(size=fn.nnz_in(i)) for i in range(fn.n_in())]
+
+
+def test_the_generated_algebra_matches_the_python_functions_on_random_inputs(built):
+    _, exported, loaded = built
+    rng = np.random.default_rng(30)
+    for e in exported:
+        if _is_qp(e.name):
+            continue
+        for _ in range(20):
+            values = _random_inputs(e.fn, rng)
+            assert all(np.isfinite(o).any() or not o.size for o in _python(e.fn, values)), e.name
+            assert _rel_err(loaded[e.name](*values), _python(e.fn, values)) <= ALGEBRA_TOL, e.name
+
+
+def test_the_generated_qps_match_python_daqp_on_closed_loop_inputs(built, calls):
+    """The QP of each mode and of the trim on the data the Python law gave DAQP: the same solution (and cost)
+    to 1e-9; no recorded call failed in Python, none fails in C."""
+    _, _, loaded = built
+    worst = 0.0
+    for name, got in calls.items():
+        if not _is_qp(name):
+            continue
+        f = loaded[name]
+        for args, res in got:
+            assert res is not None
+            out = f(*args)
+            assert f.status == 0, name
+            worst = max(worst, _rel_err(out[:2], res[:2]))
+    assert worst <= QP_TOL
+
+
+def _random_qp(fn: ca.Function, rng) -> list[np.ndarray]:
+    """Strictly convex H, a feasible box and rows around a random point (or an empty row block)."""
+    n, na = fn.size1_in(0), fn.size1_in(2)
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + n * np.eye(n)
+    A = rng.normal(size=(na, n))
+    x_feas = rng.normal(size=n)
+    lbx, ubx = x_feas - rng.random(n), x_feas + rng.random(n)
+    ax = A @ x_feas
+    lba, uba = ax - rng.random(na) * (rng.random(na) > 0.3), ax + rng.random(na)
+    values = [H.ravel(order="F"), 10 * rng.normal(size=n), A.ravel(order="F"), lba, uba, lbx, ubx]
+    return values + [np.zeros(fn.nnz_in(i)) for i in range(7, fn.n_in())]
+
+
+def test_the_generated_qps_match_python_daqp_on_random_qps(built):
+    _, exported, loaded = built
+    rng = np.random.default_rng(7)
+    for e in exported:
+        if not _is_qp(e.name):
+            continue
+        for _ in range(30):
+            values = _random_qp(e.fn, rng)
+            want = _python(e.fn, values)
+            got = loaded[e.name](*values)
+            assert loaded[e.name].status == 0, e.name
+            assert _rel_err(got[:2], want[:2]) <= QP_TOL, e.name
+
+
+def test_condense_is_the_python_laws_condensing_at_every_mode(built):
+    """condense_<m> on a mode's re-linearised A, B gives the kernel's H, G, L_N, J_c, A_g as
+    fmu_controller.mpc.qp.condense wrote them (numpy), to rounding."""
+    _, exported, loaded = built
+    law: TubeMPC = make_supervisor().law
+    force_map = loaded["force_map"]
+    rng = np.random.default_rng(3)
+    names = {e.name for e in exported}
+    for mode_name, mode in list(law.modes.items()):
+        if mode.kernel is None or f"prep_{mode_name}" not in names:
+            continue
+        k, m = mode.kernel, len(mode.inputs)
+        for _ in range(5):
+            u, v, r = 0.2 + 3.0 * rng.random(), rng.normal(0, 0.3), rng.normal(0, 0.2)
+            law._linearise(mode, (u, v, r))
+            A, B = k.A.reshape(3, 3, order="F"), k.B.reshape(3, m, order="F")
+            Bt = force_map(u)[0].reshape(3, 4, order="F")[1:, list(mode.inputs)] * mode.eff
+            got = loaded[f"condense_{m}"](A, B, Bt, law.R_tau, mode.R_Theta, law.Q, mode.tube.P)
+            assert _rel_err(got, [k.H, k.G, k.L_N, k.J_c, k.A_g]) <= ALGEBRA_TOL, mode_name
+
+
+def test_the_tube_functions_hold_each_modes_tube(built):
+    _, exported, loaded = built
+    law = make_supervisor().law
+    by_c_name = {e.name: e for e in exported}
+    for mode_name, mode in law.modes.items():
+        if f"tube_{mode_name}" not in by_c_name:
+            continue
+        K, P, lb, ub, s_bar, box, R_Theta, _, _ = loaded[f"tube_{mode_name}"]()
+        t = mode.tube
+        for got, want in ((K, t.K), (P, t.P), (lb, t.lb), (ub, t.ub), (s_bar, t.s_bar), (box, t.terminal_box),
+                          (R_Theta, mode.R_Theta)):
+            np.testing.assert_array_equal(got, np.atleast_1d(want).ravel(order="F"))
+
+
+def test_the_c_driver_evaluates_like_the_library(built, calls):
+    folder, exported, _ = built
+    (folder / "driver.c").write_text(driver_source(exported))
+    exe = folder / "driver"
+    compile_driver(folder, exe, c_compiler(), folder / "libftmpc_numerics.so")
+    by_name = {e.name: e for e in exported}
+    for name in ("prep_healthy", "qp_3"):
+        args, res = calls[name][len(calls[name]) // 2]
+        status, ns, out = run_driver(exe, by_name[name], args, reps=10)
+        assert status == 0 and ns > 0
+        assert _rel_err(out, res) <= (QP_TOL if _is_qp(name) else ALGEBRA_TOL)
+
+
+def test_the_win64_library_runs_under_wine_and_agrees(built, calls, tmp_path):
+    missing = [tool for tool in ("x86_64-w64-mingw32-gcc", "wine") if shutil.which(tool) is None]
+    if missing:
+        pytest.skip(f"{' and '.join(missing)} not installed (Debian: apt-get install gcc-mingw-w64-x86-64 wine wine64)")
+    folder, exported, _ = built
+    (folder / "driver.c").write_text(driver_source(exported))
+    dll = tmp_path / "ftmpc_numerics.dll"
+    compile_c(folder, dll, mingw_compiler(), windows=True)
+    exe = tmp_path / "driver.exe"
+    compile_driver(folder, exe, mingw_compiler(), dll, windows=True)
+    by_name = {e.name: e for e in exported}
+    for name in ("prep_healthy", "qp_3", "trim_qp_4_2"):
+        args, res = calls[name][len(calls[name]) // 2]
+        status, _, out = run_driver(exe, by_name[name], args, wine="wine")
+        assert status == 0
+        assert _rel_err(out, res) <= (QP_TOL if _is_qp(name) else ALGEBRA_TOL), name
+
+
+def test_build_options_name_the_structure_and_refuse_an_unknown_actuator_set():
+    assert BuildOptions() == BuildOptions(horizon=10, moves=10, actuators="all")
+    with pytest.raises(ValueError, match="actuators"):
+        BuildOptions(actuators="thrusters")
+    names = {e.name for e in collect(make_supervisor(BuildOptions(horizon=5, moves=2, actuators="rudder")))}
+    assert {"prep_rudder", "prep_fault", "prep_T1", "prep_T2", "qp_1", "qp_2"} <= names
+    assert "prep_healthy" not in names and "qp_3" not in names
