@@ -22,7 +22,7 @@ from pathlib import Path
 
 from auv_model.compiled import BufferedFunction
 from auv_model.disturbance import EQ38
-from cosim.fmus.native_ftmpc.codegen import collect, generate, make_supervisor
+from cosim.fmus.native_ftmpc.codegen import BuildOptions, collect, generate, make_supervisor
 from cosim.studies.closed_loop import ActuatorFault, StuckRudder, run
 from fmu_plant.plant import AUVPlantModel
 
@@ -51,13 +51,13 @@ def recording():
         BufferedFunction.__call__ = original
 
 
-def recorded_calls(stop: float = 2.5) -> dict[str, list]:
+def recorded_calls(stop: float = 2.5, options: BuildOptions = BuildOptions()) -> dict[str, list]:
     """{exported name: [(inputs, Python outputs or None)]} from the two closed-loop legs."""
     by_name: dict[str, list] = defaultdict(list)
     legs = [("detect", StuckRudder(1.5, math.radians(15.0))),
             ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.0))]
     for fault_info, fault in legs:
-        supervisor = make_supervisor()
+        supervisor = make_supervisor(options)
         supervisor.fault_info = fault_info
         names = {id(src): e.name for e in collect(supervisor) for src in e.sources}
         with recording() as calls:
