@@ -51,20 +51,23 @@ def recording():
         BufferedFunction.__call__ = original
 
 
-def recorded_calls(stop: float = 2.5, options: BuildOptions = BuildOptions()) -> dict[str, list]:
-    """{exported name: [(inputs, Python outputs or None)]} from the two closed-loop legs."""
+def recorded_calls(stop: float = 2.5, options: BuildOptions = BuildOptions(), **settings) -> dict[str, list]:
+    """{exported name: [(inputs, Python outputs or None)]} from the two closed-loop legs of the law of these
+    build options and (non-structural) settings; prep's and post's inputs end with the law's tube values
+    (``Exported.tube``)."""
     by_name: dict[str, list] = defaultdict(list)
     legs = [("detect", StuckRudder(1.5, math.radians(15.0))),
             ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.0))]
     for fault_info, fault in legs:
-        supervisor = make_supervisor(options)
+        supervisor = make_supervisor(options, **settings)
         supervisor.fault_info = fault_info
-        names = {id(src): e.name for e in collect(supervisor) for src in e.sources}
+        exported = {id(src): e for e in collect(supervisor) for src in e.sources}
         with recording() as calls:
-            run(supervisor, AUVPlantModel(disturbance=EQ38), stop, T_M, lambda s: 0.0, fault)
+            run(supervisor, AUVPlantModel(disturbance=EQ38), stop, settings.get("Tm", T_M), lambda s: 0.0, fault)
         for key, got in calls.items():
-            if key in names:
-                by_name[names[key]] += got
+            e = exported.get(key)
+            if e is not None:
+                by_name[e.name] += [(args + e.tube, res) for args, res in got]
     return dict(by_name)
 
 

@@ -234,8 +234,23 @@ def test_the_win64_library_runs_under_wine_and_agrees(built, calls, tmp_path):
         assert _rel_err(out, res) <= (QP_TOL if _is_qp(name) else ALGEBRA_TOL), name
 
 
+def test_the_library_of_the_default_build_serves_other_settings_through_the_tube_inputs(built):
+    """A law with other non-structural settings (the paper's law, case 3's Tm, other bounds and weights):
+    its Functions' closed-loop results are the default library's, its tube given as prep's and post's inputs."""
+    _, _, loaded = built
+    other = recorded_calls(stop=2.0, Tm=70.0, disturbance_estimation=False, d_bar_N=0.2, d_bar_Y=0.5,
+                           q_psi=2000.0, rho_Theta=0.05)
+    assert {"prep_healthy", "post_T2", "qp_3", "qp_1"} <= set(other)
+    for name, got in other.items():
+        f = loaded[name]
+        for args, res in got:
+            assert _rel_err(f(*args)[:2] if _is_qp(name) else f(*args), res[:2] if _is_qp(name) else res) <= (
+                QP_TOL if _is_qp(name) else ALGEBRA_TOL), name
+
+
 def test_build_options_name_the_structure_and_refuse_an_unknown_actuator_set():
-    assert BuildOptions() == BuildOptions(horizon=10, moves=10, actuators="all")
+    assert BuildOptions() == BuildOptions(horizon=10, moves=10, actuators="all", sample_time=0.01,
+                                          delay_compensation=True)
     with pytest.raises(ValueError, match="actuators"):
         BuildOptions(actuators="thrusters")
     names = {e.name for e in collect(make_supervisor(BuildOptions(horizon=5, moves=2, actuators="rudder")))}

@@ -18,7 +18,7 @@ from auv_model.compiled import BufferedFunction
 from fmu_controller.mpc.lateral import LateralModel
 from fmu_controller.mpc.tube import Tube
 
-__all__ = ["Kernel", "condense"]
+__all__ = ["Kernel", "condense", "kernel_functions"]
 
 
 class Kernel:
@@ -45,35 +45,7 @@ class Kernel:
         m, nU = len(inputs), blocking.shape[1]
         n_w = nU + 3 + 1
         self.m, self.nU, self.n_w, self.n_q = m, nU, n_w, 6 + m
-        x = ca.SX.sym("x", 15 + 3 + m)
-        z, Theta_way, u, e4, d, y_t = x[0:3], x[3:7], x[7], x[8:12], x[12:15], x[15:]
-        Theta_eff = Theta_way * e4          # what the plant applies (exact when e = 1)
-        Theta_sel = ca.vertcat(*[Theta_way[i] for i in inputs])
-        A, B = ca.SX.sym("A", 3, 3), ca.SX.sym("B", 3, m)
-        G, L_N, J_c = ca.SX.sym("G", n_w, 6 + m), ca.SX.sym("L_N", 3, 3), ca.SX.sym("J_c", 6 + m, 6 + m)
-        z_pred = lateral.F_d(z, Theta_eff, u, d) if delay_compensation else z
-        c = lateral.F_d(z_pred, Theta_eff, u, d) - ca.mtimes(A, z_pred) - ca.mtimes(B, Theta_sel)
-        q = ca.vertcat(c, y_t)
-        g = ca.mtimes(G, q)
-        g[n_w - 1] += rho_terminal * 1e-3
-        s_N, b, inf = ca.mtimes(L_N, c) - y_t[0:3], ca.DM(tube.terminal_box), ca.DM.inf(3)
-        n_moves = nU // m
-        lbx = ca.vertcat(ca.DM(np.tile(tube.lb, n_moves)), z_pred - ca.DM(tube.s_bar), 0.0)
-        ubx = ca.vertcat(ca.DM(np.tile(tube.ub, n_moves)), z_pred + ca.DM(tube.s_bar), ca.inf)
-        aux = ca.vertcat(z_pred, c, 0.5 * ca.bilin(J_c, q, q))
-        outs = [g, ca.vertcat(-inf, -b - s_N), ca.vertcat(b - s_N, inf), lbx, ubx, aux]
-        prep = ca.Function("prep", [x, A, B, G, L_N, J_c], [ca.densify(o) for o in outs],
-                           ["x", "A", "B", "G", "L_N", "J_c"], ["g", "lba", "uba", "lbx", "ubx", "aux"])
-        w, cost, aux_in = ca.SX.sym("w", n_w), ca.SX.sym("cost"), ca.SX.sym("aux", 7)
-        Thb0, zb0, sigma = w[:m], w[nU:nU + 3], w[n_w - 1]
-        Theta_opt = Thb0 + ca.mtimes(ca.DM(tube.K), aux_in[0:3] - zb0)
-        Theta = [0.0, 0.0, T_m, Theta_way[3]]  # a dead thruster 0, T3 = Tm, a stuck rudder where it is
-        for j, i in enumerate(inputs):
-            Theta[i] = ca.fmin(ca.fmax(Theta_opt[j], lb[j]), ub[j])
-        out = ca.vertcat(*Theta, ca.mtimes(A, zb0) + ca.mtimes(B, Thb0) + aux_in[3:6],
-                         cost + aux_in[6] - rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma))
-        post = ca.Function("post", [w, cost, aux_in, x, A, B], [ca.densify(out)],
-                           ["w", "cost", "aux", "x", "A", "B"], ["out"])
+        prep, post = kernel_functions(lateral, tube, inputs, lb, ub, T_m, nU // m, rho_terminal, delay_compensation)
         self.prep = BufferedFunction(prep)
         self.x, self.aux = self.prep.arg("x"), self.prep.out("aux")
         self.A, self.B = self.prep.arg("A"), self.prep.arg("B")
@@ -98,6 +70,52 @@ class Kernel:
         self.L = self.lift.out("L").reshape(3 * N, 3)
         move, a, b = np.meshgrid(np.arange(nU // m), np.arange(m), np.arange(m), indexing="ij")
         self.R_index = ((move * m + a) * n_w + move * m + b).ravel()
+
+
+def _number_or_symbol(value):
+    return value if isinstance(value, ca.SX) else ca.DM(value)
+
+
+def kernel_functions(lateral: LateralModel, tube, inputs: tuple[int, ...], lb, ub, T_m, n_moves: int,
+                     rho_terminal: float, delay_compensation: bool, extra: dict | None = None
+                     ) -> tuple[ca.Function, ca.Function]:
+    """``prep`` and ``post`` of one mode (:class:`Kernel`). The tube's ``K``, ``lb``, ``ub``, ``s_bar`` and
+    ``terminal_box``, the actuator limits ``lb``, ``ub`` and ``T_m`` are numbers (the law's kernels) or SX
+    symbols, which ``extra`` ({name: symbol}) lists and both Functions then take as their last inputs (code
+    generation for a law that computes its tube at run time)."""
+    m = len(inputs)
+    nU = n_moves * m
+    n_w = nU + 3 + 1
+    x = ca.SX.sym("x", 15 + 3 + m)
+    z, Theta_way, u, e4, d, y_t = x[0:3], x[3:7], x[7], x[8:12], x[12:15], x[15:]
+    Theta_eff = Theta_way * e4          # what the plant applies (exact when e = 1)
+    Theta_sel = ca.vertcat(*[Theta_way[i] for i in inputs])
+    A, B = ca.SX.sym("A", 3, 3), ca.SX.sym("B", 3, m)
+    G, L_N, J_c = ca.SX.sym("G", n_w, 6 + m), ca.SX.sym("L_N", 3, 3), ca.SX.sym("J_c", 6 + m, 6 + m)
+    z_pred = lateral.F_d(z, Theta_eff, u, d) if delay_compensation else z
+    c = lateral.F_d(z_pred, Theta_eff, u, d) - ca.mtimes(A, z_pred) - ca.mtimes(B, Theta_sel)
+    q = ca.vertcat(c, y_t)
+    g = ca.mtimes(G, q)
+    g[n_w - 1] += rho_terminal * 1e-3
+    s_N, b, inf = ca.mtimes(L_N, c) - y_t[0:3], _number_or_symbol(tube.terminal_box), ca.DM.inf(3)
+    lbx = ca.vertcat(ca.repmat(_number_or_symbol(tube.lb), n_moves, 1), z_pred - _number_or_symbol(tube.s_bar), 0.0)
+    ubx = ca.vertcat(ca.repmat(_number_or_symbol(tube.ub), n_moves, 1), z_pred + _number_or_symbol(tube.s_bar), ca.inf)
+    aux = ca.vertcat(z_pred, c, 0.5 * ca.bilin(J_c, q, q))
+    outs = [g, ca.vertcat(-inf, -b - s_N), ca.vertcat(b - s_N, inf), lbx, ubx, aux]
+    names, extra = list(extra or {}), list((extra or {}).values())
+    prep = ca.Function("prep", [x, A, B, G, L_N, J_c, *extra], [ca.densify(o) for o in outs],
+                       ["x", "A", "B", "G", "L_N", "J_c", *names], ["g", "lba", "uba", "lbx", "ubx", "aux"])
+    w, cost, aux_in = ca.SX.sym("w", n_w), ca.SX.sym("cost"), ca.SX.sym("aux", 7)
+    Thb0, zb0, sigma = w[:m], w[nU:nU + 3], w[n_w - 1]
+    Theta_opt = Thb0 + ca.mtimes(_number_or_symbol(tube.K), aux_in[0:3] - zb0)
+    Theta = [0.0, 0.0, T_m, Theta_way[3]]  # a dead thruster 0, T3 = Tm, a stuck rudder where it is
+    for j, i in enumerate(inputs):
+        Theta[i] = ca.fmin(ca.fmax(Theta_opt[j], lb[j]), ub[j])
+    out = ca.vertcat(*Theta, ca.mtimes(A, zb0) + ca.mtimes(B, Thb0) + aux_in[3:6],
+                     cost + aux_in[6] - rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma))
+    post = ca.Function("post", [w, cost, aux_in, x, A, B, *extra], [ca.densify(out)],
+                       ["w", "cost", "aux", "x", "A", "B", *names], ["out"])
+    return prep, post
 
 
 _LIFTED: dict = {}

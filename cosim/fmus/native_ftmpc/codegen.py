@@ -8,9 +8,10 @@ between modes). The exported functions (:func:`collect`):
 
 * ``F_lat_jac``: the RK4 lateral model and its Jacobians (re-linearisation, ``LateralModel.F_jac``);
 * per mode (input set at full effectiveness, e.g. ``healthy``, ``fault``, ``T2_delta_R``): ``prep_<mode>``
-  and ``post_<mode>`` of its kernel (delay prediction, affine term, QP data; ancillary law), and
-  ``tube_<mode>`` (no inputs: K, P, the tightened bounds, the S_K box, the terminal box, R_Theta, the
-  hardware bounds of the inputs: what the sample's control flow reads of the mode);
+  and ``post_<mode>`` of its kernel (delay prediction, affine term, QP data; ancillary law), made by the
+  code that makes the law's (``kernel_functions``) with the tube's quantities, the hardware bounds and Tm
+  as inputs (``TUBE_INPUTS``) instead of constants, and ``tube_<mode>`` (no inputs: K, P, the tightened
+  bounds, the S_K box, the terminal box, R_Theta, the hardware bounds of the inputs at the default settings);
 * per input count m: ``qp_<m>`` (the mode's DAQP conic), ``lift_<m>`` (the lifted maps X, L of eq. 21) and
   ``condense_<m>`` (the QP's matrices, :mod:`.condensing`);
 * ``force_map`` (B_tau(u), eq. 5), ``trim_rows`` and ``trim_qp_<n>_<rows>`` (``trim.trim_functions``),
@@ -18,27 +19,31 @@ between modes). The exported functions (:func:`collect`):
   estimator's RLS step).
 
 What is fixed at build time (:class:`BuildOptions`): the horizon N, the move blocking and the actuator set
-(they fix every matrix's size and which modes exist), and, because the kernels' prep/post hold the tube's
-quantities as constants, every other MPC setting at its default (docs/native_ftmpc.md, open questions).
+(they fix every matrix's size and which modes exist), the sample time and the delay compensation (they are
+in the generated prediction); ``rho_terminal`` and the AUV model parameters (Table 1) are constants of the
+generated code too (docs/native_ftmpc.md, open questions).
 """
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
 
 from auv_model.parameters import TABLE1
 from cosim.fmus.native_ftmpc.condensing import condense_function, force_map_function
+from fmu_controller.mpc.qp import kernel_functions
 from fmu_controller.mpc.trim import trim_functions
 from fmu_controller.mpc.tube_mpc import TubeMPC
 from fmu_controller.settings import ACTUATOR_SETS, MPCSettings
 from fmu_controller.signals import FaultInfo
 from fmu_controller.supervisor import Supervisor
 
-__all__ = ["BuildOptions", "Exported", "make_supervisor", "collect", "generate", "LIBRARY"]
+__all__ = ["BuildOptions", "Exported", "TUBE_INPUTS", "make_supervisor", "tube_values", "collect", "generate",
+           "LIBRARY"]
 
 LIBRARY = "ftmpc_numerics"
 """Base name of the generated C file and header."""
@@ -55,13 +60,19 @@ class BuildOptions:
     """free input moves over the horizon (move blocking, each held ceil(N / moves) steps)"""
     actuators: str = _DEFAULTS["actuators"]
     """what is optimised while the rudder is healthy: one of ``ACTUATOR_SETS``"""
+    sample_time: float = _DEFAULTS["sample_time"]
+    """T [s]: the RK4 prediction over one sample and the observer's residual are generated for it"""
+    delay_compensation: bool = _DEFAULTS["delay_compensation"]
+    """plan from the state predicted one sample ahead (it adds a prediction to prep)"""
 
     def __post_init__(self):
         if self.actuators not in ACTUATOR_SETS:
             raise ValueError(f"actuators = {self.actuators!r}; use one of {', '.join(ACTUATOR_SETS)}")
 
-    def settings(self) -> MPCSettings:
-        return MPCSettings(horizon=self.horizon, moves=self.moves, actuators=self.actuators)
+    def settings(self, **others) -> MPCSettings:
+        """The MPC settings of this structure, the others (not structural) at their defaults or as given."""
+        return MPCSettings(horizon=self.horizon, moves=self.moves, actuators=self.actuators,
+                           sample_time=self.sample_time, delay_compensation=self.delay_compensation, **others)
 
 
 @dataclass
@@ -72,11 +83,21 @@ class Exported:
     name: str
     fn: ca.Function
     sources: list = field(default_factory=list)
+    tube: list = field(default_factory=list)
+    """prep/post: the values of the inputs the law's Function holds as constants (``TUBE_INPUTS``), at the
+    settings of the law collected from; the C function takes them after the law's inputs"""
 
 
-def make_supervisor(options: BuildOptions = BuildOptions()) -> Supervisor:
-    """The Python law of these options as FTMPC.fmu makes it (its thruster estimator made up front)."""
-    law = TubeMPC(options.settings(), TABLE1)
+TUBE_INPUTS = ("K", "tube_lb", "tube_ub", "s_bar", "terminal_box", "lb", "ub", "T_m")
+"""The inputs ``prep_<mode>`` and ``post_<mode>`` take after the law's own: the tube's gain, tightened
+bounds, S_K box and terminal box, the hardware bounds of the optimised inputs and T3 = Tm (constants in the
+law's Functions, ``fmu_controller.mpc.qp.kernel_functions``)."""
+
+
+def make_supervisor(options: BuildOptions = BuildOptions(), **settings) -> Supervisor:
+    """The Python law of these options (and non-structural ``settings``) as FTMPC.fmu makes it (its thruster
+    estimator made up front)."""
+    law = TubeMPC(options.settings(**settings), TABLE1)
     supervisor = Supervisor(law, "detect", True)
     supervisor.thrusters = supervisor._make_thrusters()
     return supervisor
@@ -106,6 +127,27 @@ def _renamed(name: str, fn: ca.Function) -> ca.Function:
     return ca.Function(name, ins, fn.call(ins), fn.name_in(), fn.name_out())
 
 
+def tube_values(law: TubeMPC, mode) -> list[np.ndarray]:
+    """The values of ``TUBE_INPUTS`` for one mode of the law (column-major, flat)."""
+    t = mode.tube
+    return [np.asarray(v, dtype=float).ravel(order="F") for v in
+            (t.K, t.lb, t.ub, t.s_bar, t.terminal_box, mode.lb, mode.ub, [law.s.T_m])]
+
+
+def _kernel_functions(law: TubeMPC, mode, name: str) -> tuple[ca.Function, ca.Function]:
+    """The mode's prep and post with ``TUBE_INPUTS`` as inputs, made by the code that makes the law's own."""
+    m = len(mode.inputs)
+    sizes = {"K": (m, 3), "tube_lb": (m, 1), "tube_ub": (m, 1), "s_bar": (3, 1), "terminal_box": (3, 1),
+             "lb": (m, 1), "ub": (m, 1), "T_m": (1, 1)}
+    sym = {n: ca.SX.sym(n, *sizes[n]) for n in TUBE_INPUTS}
+    tube = SimpleNamespace(K=sym["K"], lb=sym["tube_lb"], ub=sym["tube_ub"], s_bar=sym["s_bar"],
+                           terminal_box=sym["terminal_box"])
+    prep, post = kernel_functions(law.lateral, tube, mode.inputs, sym["lb"], sym["ub"], sym["T_m"],
+                                  mode.kernel.nU // m, law.s.rho_terminal, law.s.delay_compensation,
+                                  sym)
+    return _renamed(f"prep_{name}", prep), _renamed(f"post_{name}", post)
+
+
 def _tube_function(name: str, mode, p) -> ca.Function:
     """The tube's quantities of one mode as a Function of no inputs."""
     t = mode.tube
@@ -127,8 +169,10 @@ def collect(supervisor: Supervisor) -> list[Exported]:
         if mode.tube is None:
             raise RuntimeError(f"mode {name}: {mode.reason}")
         k = mode.kernel
-        out.append(Exported(f"prep_{name}", _renamed(f"prep_{name}", k.prep.f), [k.prep.f]))
-        out.append(Exported(f"post_{name}", _renamed(f"post_{name}", k.post.f), [k.post.f]))
+        prep, post = _kernel_functions(law, mode, name)
+        values = tube_values(law, mode)
+        out.append(Exported(f"prep_{name}", prep, [k.prep.f], values))
+        out.append(Exported(f"post_{name}", post, [k.post.f], values))
         out.append(Exported(f"tube_{name}", _tube_function(f"tube_{name}", mode, law.p)))
         m = len(inputs)
         if m in by_m:
