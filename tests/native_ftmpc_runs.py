@@ -71,9 +71,36 @@ def recorded_calls(stop: float = 2.5, options: BuildOptions = BuildOptions(), **
     return dict(by_name)
 
 
+def mode_data(law, mode, e: float):
+    """(A, B e, Q, R, lb, ub) with which ``TubeMPC._make_mode`` makes the tube of ``mode``'s inputs at thruster
+    effectiveness e (``make_tube``'s arguments but w_bar)."""
+    import numpy as np
+    eff = np.array([e if i in (0, 1) else 1.0 for i in mode.inputs])
+    lin = law.lateral.discretise(np.zeros(3), np.array([0.0, 0.0, law.s.T_m, 0.0]), law.u_op, mode.inputs)
+    Bt = law._force_map(law.u_op, mode.inputs, eff)
+    return lin.A, lin.B * eff, law.Q, Bt.T @ law.R_tau @ Bt + mode.R_Theta, mode.lb, mode.ub
+
+
+def bench_inputs(law, name: str, recorded: list | None, fn) -> list:
+    """Inputs to time ``name`` on: a recorded call (the middle one) or, for what a sample's loop does not call,
+    the law's own data (a mode's tube and condensing at the operating point)."""
+    import numpy as np
+    if recorded:
+        return recorded[len(recorded) // 2][0]
+    m = int(name[-1]) if name[-1].isdigit() else 0
+    mode = next((md for md in law.modes.values() if len(md.inputs) == m), None)
+    if name.startswith("make_tube") and mode is not None:
+        A, B, Q, R, lb, ub = mode_data(law, mode, 1.0)
+        return [A, B, Q, R, mode.tube.w_bar, lb, ub]
+    if name.startswith("condense") and mode is not None:
+        A, B, Q, R, _, _ = mode_data(law, mode, 1.0)
+        Bt = law._force_map(law.u_op, mode.inputs, mode.eff)
+        return [A, B, Bt, law.R_tau, mode.R_Theta, Q, mode.tube.P]
+    return [np.full(fn.nnz_in(i), 0.1) for i in range(fn.n_in())]
+
+
 def main(argv: list[str]) -> None:
     import time
-    import numpy as np
     from cosim.fmus.native import c_compiler, mingw_compiler
     from cosim.fmus.native_ftmpc.build import compile_c, compile_driver, driver_source, run_driver
 
@@ -92,14 +119,12 @@ def main(argv: list[str]) -> None:
         t = compile_c(folder, dll, mingw_compiler(), windows=True)
         print(f"x86_64-w64-mingw32-gcc -O2 dll: {t:.1f} s, {dll.stat().st_size} bytes")
     calls = recorded_calls()
-    print(f"{'function':<18} {'recorded calls':>14} {'ns per call (median input)':>28}")
+    law = make_supervisor().law
+    print(f"{'function':<18} {'recorded calls':>14} {'ns per call':>12}")
     for e in exported:
         got = calls.get(e.name)
-        values = got[len(got) // 2][0] if got else [np.zeros(e.fn.nnz_in(i)) for i in range(e.fn.n_in())]
-        if e.name.startswith("condense") or e.name.startswith("tube"):
-            values = [np.eye(e.fn.size1_in(i), e.fn.size2_in(i)) for i in range(e.fn.n_in())]
-        _, ns, _ = run_driver(exe, e, values, reps=200)
-        print(f"{e.name:<18} {len(got) if got else 0:>14} {ns:>28.0f}")
+        _, ns, _ = run_driver(exe, e, bench_inputs(law, e.name, got, e.fn), reps=200)
+        print(f"{e.name:<18} {len(got) if got else 0:>14} {ns:>12.0f}")
 
 
 if __name__ == "__main__":

@@ -21,8 +21,9 @@ import pytest
 from cosim.fmus.native import c_compiler, mingw_compiler
 from cosim.fmus.native_ftmpc.build import DAQP, LoadedFunction, compile_c, compile_driver, driver_source, run_driver
 from cosim.fmus.native_ftmpc.codegen import BuildOptions, collect, generate, make_supervisor
+from fmu_controller.mpc.tube import make_tube
 from fmu_controller.mpc.tube_mpc import TubeMPC
-from tests.native_ftmpc_runs import recorded_calls
+from tests.native_ftmpc_runs import mode_data, recorded_calls
 
 pytestmark = pytest.mark.xdist_group("native_ftmpc")
 
@@ -115,7 +116,7 @@ def test_the_generated_algebra_matches_the_python_functions_on_random_inputs(bui
     _, exported, loaded = built
     rng = np.random.default_rng(30)
     for e in exported:
-        if _is_qp(e.name):
+        if _is_qp(e.name) or e.name.startswith("make_tube"):      # a tube needs a DARE with a solution: below
             continue
         for _ in range(20):
             values = _random_inputs(e.fn, rng)
@@ -201,6 +202,42 @@ def test_the_tube_functions_hold_each_modes_tube(built):
         for got, want in ((K, t.K), (P, t.P), (lb, t.lb), (ub, t.ub), (s_bar, t.s_bar), (box, t.terminal_box),
                           (R_Theta, mode.R_Theta)):
             np.testing.assert_array_equal(got, np.atleast_1d(want).ravel(order="F"))
+
+
+TUBE_TOL = 1e-10
+
+
+@pytest.mark.parametrize("settings", [{}, {"disturbance_estimation": False, "Tm": 90.0, "d_bar_N": 0.2}])
+def test_make_tube_is_the_python_tube_at_every_mode_and_effectiveness(built, settings):
+    """make_tube_<m> (doubling DARE, the S_K box as a fold, closed-form eigenvalue) against
+    fmu_controller.mpc.tube.make_tube (scipy) on each mode's data at three thruster effectiveness values,
+    and disturbance_box against the law's w_bar."""
+    _, _, loaded = built
+    law: TubeMPC = make_supervisor(**settings).law
+    w_bar = np.maximum(np.abs(law.lateral.disturbance_map(law.u_op)) @ law.tube_disturbance_bound(), 1e-9)
+    got = loaded["disturbance_box"](law.u_op, law.tube_disturbance_bound())[0]
+    assert _rel_err([got], [w_bar]) <= TUBE_TOL
+    for mode in list(law.modes.values()):
+        for e in (1.0, 0.5, 0.05):
+            A, B, Q, R, lb, ub = mode_data(law, mode, e)
+            t = make_tube(A, B, Q, R, w_bar, lb, ub)
+            K, P, s_bar, lb_t, ub_t, eps, box, ok = loaded[f"make_tube_{len(mode.inputs)}"](A, B, Q, R, w_bar, lb, ub)
+            assert ok[0] == 1.0
+            for g, want in ((K, t.K), (P, t.P), (s_bar, t.s_bar), (lb_t, t.lb), (ub_t, t.ub), (eps, t.eps),
+                            (box, t.terminal_box)):
+                want = np.atleast_1d(want).ravel(order="F")
+                assert np.max(np.abs(g - want)) <= TUBE_TOL * np.max(np.abs(want)), (mode.inputs, e)
+
+
+def test_make_tube_says_no_tube_where_python_raises(built):
+    _, _, loaded = built
+    law: TubeMPC = make_supervisor().law
+    mode = law.modes["fault"]
+    A, B, Q, R, lb, ub = mode_data(law, mode, 1.0)
+    w_bar = np.array([1e-3, 0.5, 0.5])                    # a disturbance the thrusters' limits cannot contain
+    with pytest.raises(ValueError, match="no input authority"):
+        make_tube(A, B, Q, R, w_bar, lb, ub)
+    assert loaded["make_tube_2"](A, B, Q, R, w_bar, lb, ub)[-1][0] == 0.0
 
 
 def test_the_c_driver_evaluates_like_the_library(built, calls):

@@ -14,6 +14,8 @@ between modes). The exported functions (:func:`collect`):
   bounds, the S_K box, the terminal box, R_Theta, the hardware bounds of the inputs at the default settings);
 * per input count m: ``qp_<m>`` (the mode's DAQP conic), ``lift_<m>`` (the lifted maps X, L of eq. 21) and
   ``condense_<m>`` (the QP's matrices, :mod:`.condensing`);
+* ``make_tube_<m>`` and ``disturbance_box``: a mode's tube, for a mode first selected at run time
+  (:mod:`.tube`: the Python law computes it with scipy, so these are written here and checked against it);
 * ``force_map`` (B_tau(u), eq. 5), ``trim_rows`` and ``trim_qp_<n>_<rows>`` (``trim.trim_functions``),
   ``d_inst`` (the disturbance observer's one-step force residual) and ``eff_rls`` (the thruster
   estimator's RLS step).
@@ -35,6 +37,7 @@ import numpy as np
 
 from auv_model.parameters import TABLE1
 from cosim.fmus.native_ftmpc.condensing import condense_function, force_map_function
+from cosim.fmus.native_ftmpc.tube import disturbance_box_function, tube_function
 from fmu_controller.mpc.qp import kernel_functions
 from fmu_controller.mpc.trim import trim_functions
 from fmu_controller.mpc.tube_mpc import TubeMPC
@@ -183,7 +186,9 @@ def collect(supervisor: Supervisor) -> list[Exported]:
         out.append(Exported(f"lift_{m}", _renamed(f"lift_{m}", k.lift.f), [k.lift.f]))
         out.append(Exported(f"condense_{m}", condense_function(k.lift.f, k.N, m, k.steps_per_move,
                                                                s.rho_terminal, f"condense_{m}")))
+        out.append(Exported(f"make_tube_{m}", tube_function(m, f"make_tube_{m}")))
     out.append(Exported("force_map", force_map_function(law.p)))
+    out.append(Exported("disturbance_box", disturbance_box_function(law.lateral)))
     trim = trim_functions(law.p)
     out.append(Exported("trim_rows", _renamed("trim_rows", trim["rows"]), [trim["rows"]]))
     for key in sorted(k for k in trim if k != "rows"):
