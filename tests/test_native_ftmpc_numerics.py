@@ -11,18 +11,26 @@ from __future__ import annotations
 
 import ctypes
 import filecmp
+import math
 import shutil
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
+import pandas as pd
 import pytest
+
+from auv_model.compiled import BufferedFunction
+from auv_model.disturbance import EQ38
+from cosim.studies.closed_loop import ActuatorFault, StuckRudder, run
 
 from cosim.fmus.native import c_compiler, mingw_compiler
 from cosim.fmus.native_ftmpc.build import DAQP, LoadedFunction, compile_c, compile_driver, driver_source, run_driver
 from cosim.fmus.native_ftmpc.codegen import BuildOptions, collect, generate, make_supervisor
 from fmu_controller.mpc.tube import make_tube
 from fmu_controller.mpc.tube_mpc import TubeMPC
+from fmu_plant.plant import AUVPlantModel
 from tests.native_ftmpc_runs import mode_data, recorded_calls
 
 pytestmark = pytest.mark.xdist_group("native_ftmpc")
@@ -283,6 +291,55 @@ def test_the_library_of_the_default_build_serves_other_settings_through_the_tube
         for args, res in got:
             assert _rel_err(f(*args)[:2] if _is_qp(name) else f(*args), res[:2] if _is_qp(name) else res) <= (
                 QP_TOL if _is_qp(name) else ALGEBRA_TOL), name
+
+
+@contextmanager
+def numerics_in_c(supervisor, loaded):
+    """Every CasADi evaluation of ``supervisor``'s law done by the generated library instead (prep and post
+    with the mode's tube as inputs); a Function without a generated counterpart fails the test."""
+    exported = {id(src): e for e in collect(supervisor) for src in e.sources}
+    original = BufferedFunction.__call__
+    counts: dict = {}
+
+    def call(self):
+        e = exported.get(id(self.f))
+        assert e is not None, f"{self.f.name()} has no generated counterpart"
+        counts[e.name] = counts.get(e.name, 0) + 1
+        f = loaded[e.name]
+        out = f(*self.args, *e.tube)
+        if f.status != 0:
+            raise RuntimeError(f"{e.name} returned {f.status}")      # as CasADi's error_on_fail
+        for r, o in zip(self.res, out):
+            r[:] = o
+
+    BufferedFunction.__call__ = call
+    try:
+        yield counts
+    finally:
+        BufferedFunction.__call__ = original
+
+
+@pytest.mark.parametrize("fault_info, fault, settings", [
+    ("detect", StuckRudder(1.5, math.radians(15.0)), {}),
+    ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.0), {}),
+    ("oracle", StuckRudder(1.0, math.radians(-12.0)), {"actuators": "rudder_first", "disturbance_estimation": False}),
+], ids=["case1-detect", "dead-T1-stuck", "paper-law-rudder-first"])
+def test_the_python_law_on_the_generated_numerics_flies_the_same_closed_loop(built, fault_info, fault, settings):
+    """The Python law's control flow with every CasADi evaluation done by the C library (the numpy
+    condensing and the scipy tube stay Python): every sample's state, commands, cost, status and fault
+    knowledge are those of the pure Python loop, bit for bit."""
+    _, _, loaded = built
+    runs = []
+    for in_c in (False, True):
+        options = BuildOptions(actuators=settings.get("actuators", BuildOptions().actuators))
+        supervisor = make_supervisor(options, **{k: v for k, v in settings.items() if k != "actuators"})
+        supervisor.fault_info = fault_info
+        with numerics_in_c(supervisor, loaded) if in_c else nullcontext({}) as counts:
+            runs.append(run(supervisor, AUVPlantModel(disturbance=EQ38), 2.5, 50.0, lambda s: 0.0, fault))
+    python, native = (df.drop(columns="solve_time") for df in runs)
+    assert python["status"].eq(0).mean() > 0.5
+    assert counts.get("eff_rls", 0) > 0.9 * len(python) and sum(n for k, n in counts.items() if k.startswith("qp_")) > 200
+    pd.testing.assert_frame_equal(native, python, check_exact=True)
 
 
 def test_build_options_name_the_structure_and_refuse_an_unknown_actuator_set():
