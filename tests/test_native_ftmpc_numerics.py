@@ -27,7 +27,7 @@ from cosim.studies.closed_loop import ActuatorFault, StuckRudder, run
 
 from cosim.fmus.native import c_compiler, mingw_compiler
 from cosim.fmus.native_ftmpc.build import DAQP, LoadedFunction, compile_c, compile_driver, driver_source, run_driver
-from cosim.fmus.native_ftmpc.codegen import BuildOptions, collect, generate, make_supervisor
+from cosim.fmus.native_ftmpc.codegen import BuildOptions, collect, generate, make_supervisor, mode_bindings
 from fmu_controller.mpc.tube import make_tube
 from fmu_controller.mpc.tube_mpc import TubeMPC
 from fmu_plant.plant import AUVPlantModel
@@ -297,18 +297,20 @@ def test_the_library_of_the_default_build_serves_other_settings_through_the_tube
 def numerics_in_c(supervisor, loaded):
     """Every CasADi evaluation of ``supervisor``'s law done by the generated library instead (prep and post
     with the mode's tube as inputs); a Function without a generated counterpart fails the test."""
-    exported = {id(src): e for e in collect(supervisor) for src in e.sources}
+    bound = {id(src): (e.name, e.tube) for e in collect(supervisor) for src in e.sources}
     original = BufferedFunction.__call__
     counts: dict = {}
 
     def call(self):
-        e = exported.get(id(self.f))
-        assert e is not None, f"{self.f.name()} has no generated counterpart"
-        counts[e.name] = counts.get(e.name, 0) + 1
-        f = loaded[e.name]
-        out = f(*self.args, *e.tube)
+        if id(self.f) not in bound:                 # a mode built since (a partial effectiveness)
+            bound.update(mode_bindings(supervisor.law))
+        assert id(self.f) in bound, f"{self.f.name()} has no generated counterpart"
+        name, tube = bound[id(self.f)]
+        counts[name] = counts.get(name, 0) + 1
+        f = loaded[name]
+        out = f(*self.args, *tube)
         if f.status != 0:
-            raise RuntimeError(f"{e.name} returned {f.status}")      # as CasADi's error_on_fail
+            raise RuntimeError(f"{name} returned {f.status}")      # as CasADi's error_on_fail
         for r, o in zip(self.res, out):
             r[:] = o
 
@@ -323,11 +325,13 @@ def numerics_in_c(supervisor, loaded):
     ("detect", StuckRudder(1.5, math.radians(15.0)), {}),
     ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.0), {}),
     ("oracle", StuckRudder(1.0, math.radians(-12.0)), {"actuators": "rudder_first", "disturbance_estimation": False}),
-], ids=["case1-detect", "dead-T1-stuck", "paper-law-rudder-first"])
+    ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.5), {}),
+], ids=["case1-detect", "dead-T1-stuck", "paper-law-rudder-first", "half-T1-stuck"])
 def test_the_python_law_on_the_generated_numerics_flies_the_same_closed_loop(built, fault_info, fault, settings):
     """The Python law's control flow with every CasADi evaluation done by the C library (the numpy
-    condensing and the scipy tube stay Python): every sample's state, commands, cost, status and fault
-    knowledge are those of the pure Python loop, bit for bit."""
+    condensing and the scipy tube stay Python; a mode of partial effectiveness takes its input set's
+    functions with its own tube): every sample's state, commands, cost, status and fault knowledge are
+    those of the pure Python loop, bit for bit."""
     _, _, loaded = built
     runs = []
     for in_c in (False, True):

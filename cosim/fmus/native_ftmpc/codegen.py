@@ -45,8 +45,8 @@ from fmu_controller.settings import ACTUATOR_SETS, MPCSettings
 from fmu_controller.signals import FaultInfo
 from fmu_controller.supervisor import Supervisor
 
-__all__ = ["BuildOptions", "Exported", "TUBE_INPUTS", "make_supervisor", "tube_values", "collect", "generate",
-           "LIBRARY"]
+__all__ = ["BuildOptions", "Exported", "TUBE_INPUTS", "make_supervisor", "tube_values", "collect", "mode_bindings",
+           "generate", "LIBRARY"]
 
 LIBRARY = "ftmpc_numerics"
 """Base name of the generated C file and header."""
@@ -149,6 +149,23 @@ def _kernel_functions(law: TubeMPC, mode, name: str) -> tuple[ca.Function, ca.Fu
                                   mode.kernel.nU // m, law.s.rho_terminal, law.s.delay_compensation,
                                   sym)
     return _renamed(f"prep_{name}", prep), _renamed(f"post_{name}", post)
+
+
+def mode_bindings(law: TubeMPC) -> dict[int, tuple[str, list]]:
+    """{id(Function): (exported name, values of the inputs after the law's own)} for the kernels of every
+    mode the law has now, including those built at run time for a partial effectiveness (their input set's
+    prep, post, qp and lift, with their own tube)."""
+    out = {}
+    for mode in law.modes.values():
+        k = mode.kernel
+        if k is None:
+            continue
+        m = len(mode.inputs)
+        base = c_name(law.mode_name(mode.inputs, (1.0,) * m))
+        values = tube_values(law, mode)
+        out.update({id(k.prep.f): (f"prep_{base}", values), id(k.post.f): (f"post_{base}", values),
+                    id(k.qp.f): (f"qp_{m}", []), id(k.lift.f): (f"lift_{m}", [])})
+    return out
 
 
 def _tube_function(name: str, mode, p) -> ca.Function:
