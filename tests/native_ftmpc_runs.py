@@ -7,9 +7,10 @@ that stands for its Function. Two legs: case 1 (rudder stuck at 15 deg at 1.5 s,
 the default offset-free law, detected fault information), then a dead T1 with the rudder stuck (oracle),
 which takes the law into the one-thruster mode.
 
-``python -m tests.native_ftmpc_runs [DIR]`` builds the library and the C driver into DIR (default a
-temporary folder) and prints the generated code's size, the compile times and each function's time per
-call in the C driver on a recorded input (docs/native_ftmpc.md, Measured).
+``python -m tests.native_ftmpc_runs [DIR [N]]`` builds the library of horizon N (default 10) and the C driver
+into DIR (default a temporary folder) and prints the generated code's size, the compile times, each
+function's time per call in the C driver on a recorded input, and the time of each sample's generated calls
+replayed in order (docs/native_ftmpc.md, Measured).
 """
 from __future__ import annotations
 
@@ -31,12 +32,15 @@ T_M = 50.0
 
 @contextmanager
 def recording():
-    """{id(casadi Function): [(inputs, outputs or None when it raised)]} of every buffered evaluation."""
+    """({id(casadi Function): [(inputs, outputs or None when it raised)]}, [(id, inputs)] in the order of
+    evaluation) of every buffered evaluation."""
     calls: dict = defaultdict(list)
+    order: list = []
     original = BufferedFunction.__call__
 
     def call(self):
         args = [a.copy() for a in self.args]
+        order.append((id(self.f), args))
         try:
             original(self)
         except RuntimeError:
@@ -46,7 +50,7 @@ def recording():
 
     BufferedFunction.__call__ = call
     try:
-        yield calls
+        yield calls, order
     finally:
         BufferedFunction.__call__ = original
 
@@ -62,13 +66,29 @@ def recorded_calls(stop: float = 2.5, options: BuildOptions = BuildOptions(), **
         supervisor = make_supervisor(options, **settings)
         supervisor.fault_info = fault_info
         exported = {id(src): e for e in collect(supervisor) for src in e.sources}
-        with recording() as calls:
+        with recording() as (calls, _):
             run(supervisor, AUVPlantModel(disturbance=EQ38), stop, settings.get("Tm", T_M), lambda s: 0.0, fault)
         for key, got in calls.items():
             e = exported.get(key)
             if e is not None:
                 by_name[e.name] += [(args + e.tube, res) for args, res in got]
     return dict(by_name)
+
+
+def recorded_sequence(stop: float = 3.0, options: BuildOptions = BuildOptions()) -> list[list[tuple[str, list]]]:
+    """Case 1 with detection: per sample (a sample starts at the thruster estimator's RLS step), the exported
+    functions the law evaluated, in order, with their inputs (the numpy condensing is not among them)."""
+    supervisor = make_supervisor(options)
+    exported = {id(src): e for e in collect(supervisor) for src in e.sources}
+    with recording() as (_, order):
+        run(supervisor, AUVPlantModel(disturbance=EQ38), stop, T_M, lambda s: 0.0, StuckRudder(1.5, math.radians(15.0)))
+    samples: list = [[]]
+    for key, args in order:
+        e = exported[key]
+        if e.name == "eff_rls" and samples[-1]:
+            samples.append([])
+        samples[-1].append((e.name, args + e.tube))
+    return samples
 
 
 def mode_data(law, mode, e: float):
@@ -102,11 +122,13 @@ def bench_inputs(law, name: str, recorded: list | None, fn) -> list:
 def main(argv: list[str]) -> None:
     import time
     from cosim.fmus.native import c_compiler, mingw_compiler
-    from cosim.fmus.native_ftmpc.build import compile_c, compile_driver, driver_source, run_driver
+    import numpy as np
+    from cosim.fmus.native_ftmpc.build import compile_c, compile_driver, driver_source, replay_driver, run_driver
 
     folder = Path(argv[0]) if argv else Path(tempfile.mkdtemp(prefix="native-ftmpc-"))
+    options = BuildOptions(horizon=int(argv[1])) if len(argv) > 1 else BuildOptions()
     start = time.perf_counter()
-    exported = generate(folder)
+    exported = generate(folder, options)
     print(f"generated in {time.perf_counter() - start:.1f} s: {(folder / 'ftmpc_numerics.c').stat().st_size} bytes of C, "
           f"{len(exported)} functions")
     (folder / "driver.c").write_text(driver_source(exported))
@@ -118,13 +140,29 @@ def main(argv: list[str]) -> None:
         dll = folder / "ftmpc_numerics.dll"
         t = compile_c(folder, dll, mingw_compiler(), windows=True)
         print(f"x86_64-w64-mingw32-gcc -O2 dll: {t:.1f} s, {dll.stat().st_size} bytes")
-    calls = recorded_calls()
-    law = make_supervisor().law
+    calls = recorded_calls(options=options)
+    law = make_supervisor(options).law
     print(f"{'function':<18} {'recorded calls':>14} {'ns per call':>12}")
+    times = {}
     for e in exported:
         got = calls.get(e.name)
-        _, ns, _ = run_driver(exe, e, bench_inputs(law, e.name, got, e.fn), reps=200)
-        print(f"{e.name:<18} {len(got) if got else 0:>14} {ns:>12.0f}")
+        _, times[e.name], _ = run_driver(exe, e, bench_inputs(law, e.name, got, e.fn), reps=200)
+        print(f"{e.name:<18} {len(got) if got else 0:>14} {times[e.name]:>12.0f}")
+    samples = recorded_sequence(options=options)
+    timed = replay_driver(exe, [r for sample in samples for r in sample])
+    per_sample, with_condense, k = [], [], 0
+    for sample in samples:
+        per_sample.append(sum(ns for _, ns in timed[k:k + len(sample)]) / 1e3)
+        # the law condenses with numpy after each lift: add the generated condense's time (on the law's data)
+        with_condense.append(per_sample[-1] + sum(times[f"condense_{n[-1]}"] for n, _ in sample
+                                                  if n.startswith("lift_")) / 1e3)
+        k += len(sample)
+    relin = sum(any(n.startswith("lift_") for n, _ in sample) for sample in samples[1:])
+    print(f"case 1 (detect), {len(samples) - 1} samples ({relin} re-linearise), the law's generated calls of each "
+          "sample replayed in one C process:")
+    for label, t in (("without condensing", per_sample), ("with condense_<m>", with_condense)):
+        t = np.array(t[1:])                   # the first sample has no RLS step
+        print(f"  {label}: median {np.median(t):.1f} us, p99 {np.percentile(t, 99):.1f} us, max {t.max():.1f} us")
 
 
 if __name__ == "__main__":

@@ -18,7 +18,8 @@ import numpy as np
 from cosim import ROOT
 from cosim.fmus.native_ftmpc.codegen import LIBRARY, Exported
 
-__all__ = ["DAQP", "daqp_sources", "compile_c", "compile_driver", "LoadedFunction", "driver_source", "run_driver"]
+__all__ = ["DAQP", "daqp_sources", "compile_c", "compile_driver", "LoadedFunction", "driver_source", "run_driver",
+           "replay_driver"]
 
 DAQP = ROOT / "third_party" / "daqp"
 """DAQP 0.5.1's C sources: the version whose headers casadi's wheel ships (third_party/daqp/README.md)."""
@@ -108,10 +109,43 @@ def driver_source(exported: Sequence[Exported]) -> str:
         "static const Entry TABLE[] = {", *rows, "};", "",
         "static int cmp(const void* a, const void* b) { double x = *(const double*)a, y = *(const double*)b; "
         "return (x > y) - (x < y); }", "",
+        "#define N_TABLE (sizeof(TABLE) / sizeof(TABLE[0]))",
+        "static int find(const char* name) { size_t i; for (i = 0; i < N_TABLE; ++i) "
+        "if (!strcmp(TABLE[i].name, name)) return (int)i; return -1; }", "",
+        "/* replay <passes> <count>, then count records <name> <inputs>: every pass evaluates the records in",
+        "   order; prints the last pass's return value and time of each record */",
+        "static int replay(long passes, long count) {",
+        "  casadi_int a = 0, r = 0, iw_n = 0, w_n = 0, sz[4]; size_t i; long n, p; int k, j, nout = 0;",
+        "  for (i = 0; i < N_TABLE; ++i) { TABLE[i].work(&sz[0], &sz[1], &sz[2], &sz[3]); TABLE[i].incref(); "
+        "TABLE[i].checkout();",
+        "    if (sz[0] > a) a = sz[0]; if (sz[1] > r) r = sz[1]; if (sz[2] > iw_n) iw_n = sz[2]; "
+        "if (sz[3] > w_n) w_n = sz[3];",
+        "    for (k = 0; k < TABLE[i].n_out; ++k) if (TABLE[i].nnz_out[k] > nout) nout = TABLE[i].nnz_out[k]; }",
+        "  const casadi_real** arg = calloc(a + 1, sizeof(*arg)); casadi_real** res = calloc(r + 1, sizeof(*res));",
+        "  casadi_int* iw = calloc(iw_n + 1, sizeof(*iw)); casadi_real* w = calloc(w_n + 1, sizeof(*w));",
+        "  casadi_real** out = calloc(r + 1, sizeof(*out));",
+        "  for (k = 0; k < r; ++k) out[k] = calloc(nout + 1, sizeof(casadi_real));",
+        "  int* which = calloc(count + 1, sizeof(int)); casadi_real*** in = calloc(count + 1, sizeof(*in));",
+        "  int* status = calloc(count + 1, sizeof(int)); double* ns = calloc(count + 1, sizeof(double));",
+        "  char name[128];",
+        "  for (n = 0; n < count; ++n) {",
+        '    if (scanf("%127s", name) != 1 || (which[n] = find(name)) < 0) return 2;',
+        "    const Entry* e = &TABLE[which[n]]; in[n] = calloc(e->n_in + 1, sizeof(casadi_real*));",
+        "    for (k = 0; k < e->n_in; ++k) { in[n][k] = calloc(e->nnz_in[k] + 1, sizeof(casadi_real));",
+        '      for (j = 0; j < e->nnz_in[k]; ++j) if (scanf("%lf", &in[n][k][j]) != 1) return 2; } }',
+        "  for (p = 0; p < passes; ++p) for (n = 0; n < count; ++n) {",
+        "    const Entry* e = &TABLE[which[n]];",
+        "    for (k = 0; k < e->n_in; ++k) arg[k] = in[n][k];",
+        "    for (k = 0; k < e->n_out; ++k) res[k] = out[k];   /* a call leaves scratch pointers in res */",
+        "    double t0 = now_ns(); status[n] = e->f(arg, res, iw, w, 0); ns[n] = now_ns() - t0; }",
+        '  for (n = 0; n < count; ++n) printf("call %d %.0f\\n", status[n], ns[n]);',
+        "  return 0;", "}", "",
         "int main(void) {",
         "  char name[128]; long reps; size_t i; int k, j, status = 0, mem;",
         "  const Entry* e = NULL;",
         '  if (scanf("%127s %ld", name, &reps) != 2) return 2;',
+        '  if (!strcmp(name, "replay")) { long count; if (scanf("%ld", &count) != 1) return 2; '
+        "return replay(reps, count); }",
         "  for (i = 0; i < sizeof(TABLE) / sizeof(TABLE[0]); ++i) if (!strcmp(TABLE[i].name, name)) e = &TABLE[i];",
         '  if (!e) { fprintf(stderr, "no function %s\\n", name); return 2; }',
         "  casadi_int sz_arg, sz_res, sz_iw, sz_w;",
@@ -133,6 +167,21 @@ def driver_source(exported: Sequence[Exported]) -> str:
         '  for (k = 0; k < e->n_out; ++k) { printf("out"); for (j = 0; j < e->nnz_out[k]; ++j) printf(" %.17g", res[k][j]); '
         'printf("\\n"); }',
         "  return 0;", "}", ""])
+
+
+def replay_driver(exe: Path, records: Sequence[tuple[str, Sequence]], passes: int = 3,
+                  timeout: float = 600.0) -> list[tuple[int, float]]:
+    """(return value, ns) of each record (exported name, input values), evaluated in order by the driver;
+    the last of ``passes`` passes over all records."""
+    lines = [f"replay {passes} {len(records)}"]
+    for name, values in records:
+        flat = (np.asarray(v, dtype=float).ravel(order="F") for v in values)
+        lines.append(name + " " + " ".join(" ".join(repr(float(x)) for x in v) for v in flat))
+    result = subprocess.run([str(exe)], input="\n".join(lines) + "\n", capture_output=True, text=True,
+                            timeout=timeout)
+    if result.returncode != 0:
+        raise RuntimeError(f"{exe} replay failed ({result.returncode}):\n{result.stderr[-2000:]}")
+    return [(int(ln.split()[1]), float(ln.split()[2])) for ln in result.stdout.splitlines() if ln.startswith("call")]
 
 
 def run_driver(exe: Path, e: Exported, values: Sequence, reps: int = 1, wine: Optional[str] = None,

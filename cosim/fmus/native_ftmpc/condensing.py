@@ -37,40 +37,28 @@ def condense_function(lift: ca.Function, N: int, m: int, steps_per_move: np.ndar
     ``steps_per_move`` how many steps each move is held (the kernel's ``steps_per_move``)."""
     n_moves = len(steps_per_move)
     nU = n_moves * m
-    n_w = nU + 3 + 1
     A, B, Bt = ca.MX.sym("A", 3, 3), ca.MX.sym("B", 3, m), ca.MX.sym("Bt", 2, m)
     R_tau, R_Theta, Q, P = ca.MX.sym("R_tau", 2, 2), ca.MX.sym("R_Theta", m, m), ca.MX.sym("Q", 3, 3), ca.MX.sym("P", 3, 3)
     R_stage = ca.mtimes([Bt.T, R_tau, Bt]) + R_Theta
     Xt, Lt = lift(A, B)
     X, L = Xt.T, Lt.T
-    W = [Q] * (N - 1) + [P]
-    X_rows = [X[3 * i:3 * i + 3, :] for i in range(N)]
-    L_rows = [L[3 * i:3 * i + 3, :] for i in range(N)]
-    WX = [ca.mtimes(W[i], X_rows[i]) for i in range(N)]
-    WL = [ca.mtimes(W[i], L_rows[i]) for i in range(N)]
-    H = ca.MX.zeros(n_w, n_w)
-    H[:n_w - 1, :n_w - 1] = sum(ca.mtimes(X_rows[i].T, WX[i]) for i in range(N))
-    H[nU:nU + 3, nU:nU + 3] += Q
-    for j in range(n_moves):                                 # Tb' blockdiag(R_stage) Tb: s_j R_stage per move
-        H[j * m:(j + 1) * m, j * m:(j + 1) * m] += float(steps_per_move[j]) * R_stage
-    H[n_w - 1, n_w - 1] += rho_terminal
+    # whole-matrix products with the (sparse) block-diagonal W = blockdiag(Q, ..., Q, P) and the stacked
+    # identities T_z = [I; ...; I]: a few nodes, each a loop in the C
+    W = ca.diagcat(*([Q] * (N - 1) + [P]))
+    T_z = ca.DM(np.tile(np.eye(3), (N, 1)))
+    WX, WL = ca.mtimes(W, X), ca.mtimes(W, L)
+    steps = np.asarray(steps_per_move, dtype=float)
+    R_moves = ca.kron(ca.DM(np.diag(steps)), R_stage)                   # Tb' blockdiag(R_stage) Tb
+    H = ca.diagcat(ca.mtimes(X.T, WX) + ca.diagcat(R_moves, Q), rho_terminal)
     H = 0.5 * (H + H.T)
-    G = ca.MX.zeros(n_w, 6 + m)
-    G[:n_w - 1, 0:3] = sum(ca.mtimes(WX[i].T, L_rows[i]) for i in range(N))
-    G[:n_w - 1, 3:6] = -sum(WX[i] for i in range(N)).T
-    G[nU:nU + 3, 3:6] -= Q
-    G[:nU, 6:] = -ca.vertcat(*[float(steps_per_move[j]) * R_stage for j in range(n_moves)])
-    J = ca.MX.zeros(6 + m, 6 + m)
-    J[0:3, 0:3] = sum(ca.mtimes(L_rows[i].T, WL[i]) for i in range(N))
-    J[0:3, 3:6] = -sum(WL[i] for i in range(N)).T
-    J[3:6, 0:3] = J[0:3, 3:6].T
-    J[3:6, 3:6] = sum(W) + Q
-    J[6:, 6:] = N * R_stage
-    A_g = ca.MX.zeros(6, n_w)
-    A_g[0:3, :n_w - 1] = X_rows[-1]
-    A_g[3:6, :n_w - 1] = X_rows[-1]
-    A_g[0:3, n_w - 1] = -1.0
-    A_g[3:6, n_w - 1] = 1.0
-    outs = [H, G, L_rows[-1], J, A_g]
+    G_z = -ca.mtimes(T_z.T, WX).T - ca.vertcat(ca.MX(nU, 3), Q)
+    G_t = ca.vertcat(-ca.kron(ca.DM(steps.reshape(-1, 1)), R_stage), ca.MX(3, m))
+    G = ca.vertcat(ca.horzcat(ca.mtimes(WX.T, L), G_z, G_t), ca.MX(1, 6 + m))
+    J_cz = -ca.mtimes(T_z.T, WL).T
+    J = ca.diagcat(ca.blockcat([[ca.mtimes(L.T, WL), J_cz], [J_cz.T, (N - 1) * Q + P + Q]]), N * R_stage)
+    X_N = X[3 * N - 3:, :]
+    A_g = ca.vertcat(ca.horzcat(X_N, -ca.DM.ones(3, 1)), ca.horzcat(X_N, ca.DM.ones(3, 1)))
+    L_N = L[3 * N - 3:, :]
+    outs = [H, G, L_N, J, A_g]
     return ca.Function(name, [A, B, Bt, R_tau, R_Theta, Q, P], [ca.densify(o) for o in outs],
                        ["A", "B", "Bt", "R_tau", "R_Theta", "Q", "P"], ["H", "G", "L_N", "J_c", "A_g"])
