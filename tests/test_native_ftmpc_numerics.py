@@ -198,6 +198,19 @@ def test_condense_is_the_python_laws_condensing_at_every_mode(built):
             assert _rel_err(got, [k.H, k.G, k.L_N, k.J_c, k.A_g]) <= ALGEBRA_TOL, mode_name
 
 
+def test_condense_on_sx_is_the_same_condensing():
+    """The SX variant (BuildOptions.condense = "SX"), evaluated by CasADi, against the numpy condense."""
+    law: TubeMPC = make_supervisor().law
+    names = {e.name: e for e in collect(make_supervisor(), "SX")}
+    for mode in law.modes.values():
+        k, m = mode.kernel, len(mode.inputs)
+        law._linearise(mode, (1.7, 0.1, -0.05))
+        A, B = k.A.reshape(3, 3, order="F"), k.B.reshape(3, m, order="F")
+        Bt = law._force_map(1.7, mode.inputs, mode.eff)
+        got = _python(names[f"condense_{m}"].fn, [A, B, Bt, law.R_tau, mode.R_Theta, law.Q, mode.tube.P])
+        assert _rel_err(got, [k.H, k.G, k.L_N, k.J_c, k.A_g]) <= ALGEBRA_TOL
+
+
 def test_the_tube_functions_hold_each_modes_tube(built):
     _, exported, loaded = built
     law = make_supervisor().law
@@ -348,7 +361,9 @@ def test_the_python_law_on_the_generated_numerics_flies_the_same_closed_loop(bui
 
 def test_build_options_name_the_structure_and_refuse_an_unknown_actuator_set():
     assert BuildOptions() == BuildOptions(horizon=10, moves=10, actuators="all", sample_time=0.01,
-                                          delay_compensation=True)
+                                          delay_compensation=True, condense="MX")
+    with pytest.raises(ValueError, match="condense"):
+        BuildOptions(condense="numpy")
     with pytest.raises(ValueError, match="actuators"):
         BuildOptions(actuators="thrusters")
     names = {e.name for e in collect(make_supervisor(BuildOptions(horizon=5, moves=2, actuators="rudder")))}

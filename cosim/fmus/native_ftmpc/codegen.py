@@ -67,10 +67,14 @@ class BuildOptions:
     """T [s]: the RK4 prediction over one sample and the observer's residual are generated for it"""
     delay_compensation: bool = _DEFAULTS["delay_compensation"]
     """plan from the state predicted one sample ahead (it adds a prediction to prep)"""
+    condense: str = "MX"
+    """``condense_<m>`` on MX (compact) or SX (4-5 times faster, several times the C; not a setting of the law)"""
 
     def __post_init__(self):
         if self.actuators not in ACTUATOR_SETS:
             raise ValueError(f"actuators = {self.actuators!r}; use one of {', '.join(ACTUATOR_SETS)}")
+        if self.condense not in ("MX", "SX"):
+            raise ValueError(f"condense = {self.condense!r}; use 'MX' or 'SX'")
 
     def settings(self, **others) -> MPCSettings:
         """The MPC settings of this structure, the others (not structural) at their defaults or as given."""
@@ -177,8 +181,9 @@ def _tube_function(name: str, mode, p) -> ca.Function:
     return ca.Function(name, [], [ca.DM(np.atleast_1d(v)) for v in outs.values()], [], list(outs))
 
 
-def collect(supervisor: Supervisor) -> list[Exported]:
-    """The exported functions of this supervisor's law (its modes of every reachable input set built)."""
+def collect(supervisor: Supervisor, condense: str = "MX") -> list[Exported]:
+    """The exported functions of this supervisor's law (its modes of every reachable input set built);
+    ``condense``: the symbols of ``condense_<m>`` (``BuildOptions.condense``)."""
     law: TubeMPC = supervisor.law
     s = law.s
     out = [Exported("F_lat_jac", _renamed("F_lat_jac", law.lateral.F_jac), [law.lateral.F_jac])]
@@ -202,7 +207,7 @@ def collect(supervisor: Supervisor) -> list[Exported]:
         out.append(by_m[m])
         out.append(Exported(f"lift_{m}", _renamed(f"lift_{m}", k.lift.f), [k.lift.f]))
         out.append(Exported(f"condense_{m}", condense_function(k.lift.f, k.N, m, k.steps_per_move,
-                                                               s.rho_terminal, f"condense_{m}")))
+                                                               s.rho_terminal, f"condense_{m}", condense)))
         out.append(Exported(f"make_tube_{m}", tube_function(m, f"make_tube_{m}")))
     out.append(Exported("force_map", force_map_function(law.p)))
     out.append(Exported("disturbance_box", disturbance_box_function(law.lateral)))
@@ -223,7 +228,7 @@ def generate(folder: Path, options: BuildOptions = BuildOptions(), supervisor: S
              ) -> list[Exported]:
     """Write ``ftmpc_numerics.c`` and ``.h`` into ``folder``; returns what they export."""
     folder.mkdir(parents=True, exist_ok=True)
-    exported = collect(supervisor or make_supervisor(options))
+    exported = collect(supervisor or make_supervisor(options), options.condense)
     generator = ca.CodeGenerator(f"{LIBRARY}.c", {"with_header": True})
     for e in exported:
         generator.add(e.fn)

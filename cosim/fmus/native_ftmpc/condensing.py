@@ -30,15 +30,19 @@ def force_map_function(p: AUVParameters) -> ca.Function:
 
 
 def condense_function(lift: ca.Function, N: int, m: int, steps_per_move: np.ndarray, rho_terminal: float,
-                      name: str) -> ca.Function:
+                      name: str, symbols: str = "MX") -> ca.Function:
     """The QP matrices of ``fmu_controller.mpc.qp.condense`` for w = [moves (n_moves x m), zb_0, sigma].
 
     ``lift`` is the kernel's (A, B) -> (X', L') Function (transposed outputs: X is 3N x nU + 3, L 3N x 3);
-    ``steps_per_move`` how many steps each move is held (the kernel's ``steps_per_move``)."""
+    ``steps_per_move`` how many steps each move is held (the kernel's ``steps_per_move``). ``symbols``: "MX"
+    (compact C: each product a loop of CasADi's sparse product) or "SX" (every product unrolled, the lifted
+    maps inlined, their structural zeros skipped: 4-5 times faster, twice the C and several times the
+    compile time, docs/native_ftmpc.md)."""
+    S = {"MX": ca.MX, "SX": ca.SX}[symbols]
     n_moves = len(steps_per_move)
     nU = n_moves * m
-    A, B, Bt = ca.MX.sym("A", 3, 3), ca.MX.sym("B", 3, m), ca.MX.sym("Bt", 2, m)
-    R_tau, R_Theta, Q, P = ca.MX.sym("R_tau", 2, 2), ca.MX.sym("R_Theta", m, m), ca.MX.sym("Q", 3, 3), ca.MX.sym("P", 3, 3)
+    A, B, Bt = S.sym("A", 3, 3), S.sym("B", 3, m), S.sym("Bt", 2, m)
+    R_tau, R_Theta, Q, P = S.sym("R_tau", 2, 2), S.sym("R_Theta", m, m), S.sym("Q", 3, 3), S.sym("P", 3, 3)
     R_stage = ca.mtimes([Bt.T, R_tau, Bt]) + R_Theta
     Xt, Lt = lift(A, B)
     X, L = Xt.T, Lt.T
@@ -51,9 +55,9 @@ def condense_function(lift: ca.Function, N: int, m: int, steps_per_move: np.ndar
     R_moves = ca.kron(ca.DM(np.diag(steps)), R_stage)                   # Tb' blockdiag(R_stage) Tb
     H = ca.diagcat(ca.mtimes(X.T, WX) + ca.diagcat(R_moves, Q), rho_terminal)
     H = 0.5 * (H + H.T)
-    G_z = -ca.mtimes(T_z.T, WX).T - ca.vertcat(ca.MX(nU, 3), Q)
-    G_t = ca.vertcat(-ca.kron(ca.DM(steps.reshape(-1, 1)), R_stage), ca.MX(3, m))
-    G = ca.vertcat(ca.horzcat(ca.mtimes(WX.T, L), G_z, G_t), ca.MX(1, 6 + m))
+    G_z = -ca.mtimes(T_z.T, WX).T - ca.vertcat(S(nU, 3), Q)
+    G_t = ca.vertcat(-ca.kron(ca.DM(steps.reshape(-1, 1)), R_stage), S(3, m))
+    G = ca.vertcat(ca.horzcat(ca.mtimes(WX.T, L), G_z, G_t), S(1, 6 + m))
     J_cz = -ca.mtimes(T_z.T, WL).T
     J = ca.diagcat(ca.blockcat([[ca.mtimes(L.T, WL), J_cz], [J_cz.T, (N - 1) * Q + P + Q]]), N * R_stage)
     X_N = X[3 * N - 3:, :]
