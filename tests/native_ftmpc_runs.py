@@ -7,8 +7,8 @@ that stands for its Function. Two legs: case 1 (rudder stuck at 15 deg at 1.5 s,
 the default offset-free law, detected fault information), then a dead T1 with the rudder stuck (oracle),
 which takes the law into the one-thruster mode.
 
-``python -m tests.native_ftmpc_runs [DIR [N]]`` builds the library of horizon N (default 10) and the C driver
-into DIR (default a temporary folder) and prints the generated code's size, the compile times, each
+``python -m tests.native_ftmpc_runs [DIR [N [MX|SX]]]`` builds the library of horizon N (default 10, condensing
+on MX by default) and the C driver into DIR (default a temporary folder) and prints the generated code's size, the compile times, each
 function's time per call in the C driver on a recorded input, and the time of each sample's generated calls
 replayed in order (docs/native_ftmpc.md, Measured).
 """
@@ -126,7 +126,8 @@ def main(argv: list[str]) -> None:
     from cosim.fmus.native_ftmpc.build import compile_c, compile_driver, driver_source, replay_driver, run_driver
 
     folder = Path(argv[0]) if argv else Path(tempfile.mkdtemp(prefix="native-ftmpc-"))
-    options = BuildOptions(horizon=int(argv[1])) if len(argv) > 1 else BuildOptions()
+    options = BuildOptions(horizon=int(argv[1]) if len(argv) > 1 else BuildOptions().horizon,
+                           condense=argv[2] if len(argv) > 2 else BuildOptions().condense)
     start = time.perf_counter()
     exported = generate(folder, options)
     print(f"generated in {time.perf_counter() - start:.1f} s: {(folder / 'ftmpc_numerics.c').stat().st_size} bytes of C, "
