@@ -278,7 +278,7 @@ def test_the_win64_library_runs_under_wine_and_agrees(built, calls, tmp_path):
     missing = [tool for tool in ("x86_64-w64-mingw32-gcc", "wine") if shutil.which(tool) is None]
     if missing:
         pytest.skip(f"{' and '.join(missing)} not installed (Debian: apt-get install gcc-mingw-w64-x86-64 wine wine64)")
-    folder, exported, _ = built
+    folder, exported, loaded = built
     (folder / "driver.c").write_text(driver_source(exported))
     dll = tmp_path / "ftmpc_numerics.dll"
     compile_c(folder, dll, mingw_compiler(), windows=True)
@@ -290,6 +290,13 @@ def test_the_win64_library_runs_under_wine_and_agrees(built, calls, tmp_path):
         status, _, out = run_driver(exe, by_name[name], args, wine="wine")
         assert status == 0
         assert _rel_err(out, res) <= (QP_TOL if _is_qp(name) else ALGEBRA_TOL), name
+    # the loops of the MX functions (the S_K box's fold, the doubling DARE) as MinGW compiled them
+    law = make_supervisor().law
+    mode = law.modes["healthy"]
+    A, B, Q, R, lb, ub = mode_data(law, mode, 0.5)
+    args = [A, B, Q, R, mode.tube.w_bar, lb, ub]
+    status, _, out = run_driver(exe, by_name["make_tube_3"], args, wine="wine")
+    assert status == 0 and _rel_err(out, loaded["make_tube_3"](*args)) <= ALGEBRA_TOL
 
 
 def test_the_library_of_the_default_build_serves_other_settings_through_the_tube_inputs(built):
