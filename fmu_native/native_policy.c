@@ -1,12 +1,13 @@
-/* Messages and the input policy of AUVPlantNative.fmu, worded as fmu_common/slave.py words them:
- * a value as Python's repr() prints it, the reason a value is refused, and AUVParameters' checks. */
+/* Messages and the input policy of the native FMUs, worded as fmu_common/slave.py and
+ * fmu_common/fmi2.py word them: a value as Python's repr() prints it, the reason a value is refused,
+ * a refused step. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "plant_instance.h"
+#include "native_instance.h"
 
 /* ------------------------------------------------------------------ messages */
 
@@ -47,10 +48,33 @@ void py_repr(double v, char *out, size_t n) {
     snprintf(out, n, "%s%s", tmp[0] == '-' ? "-" : "", body);
 }
 
+/* repr() of a Python str: quoted with ' (with " when it holds a ' and no "), backslash escapes for the
+ * quote, \\, \t, \n, \r and the other ASCII control characters (\xNN); bytes from 0x80 on (UTF-8) are
+ * copied as they are (printable characters, as repr() keeps them). Truncated to n - 1 bytes. */
+void py_repr_str(const char *s, char *out, size_t n) {
+    char quote = strchr(s, '\'') != NULL && strchr(s, '"') == NULL ? '"' : '\'';
+    char esc[8];
+    size_t j = 0, k;
+    const unsigned char *p;
+    if (n < 2) { if (n) out[0] = '\0'; return; }
+    out[j++] = quote;
+    for (p = (const unsigned char *)s; *p && j < n - 1; p++) {
+        if (*p == '\\' || *p == (unsigned char)quote) snprintf(esc, sizeof esc, "\\%c", *p);
+        else if (*p == '\t') snprintf(esc, sizeof esc, "\\t");
+        else if (*p == '\n') snprintf(esc, sizeof esc, "\\n");
+        else if (*p == '\r') snprintf(esc, sizeof esc, "\\r");
+        else if (*p < 0x20 || *p == 0x7f) snprintf(esc, sizeof esc, "\\x%02x", *p);
+        else { esc[0] = (char)*p; esc[1] = '\0'; }
+        for (k = 0; esc[k] && j < n - 1; k++) out[j++] = esc[k];
+    }
+    if (j < n - 1) out[j++] = quote;
+    out[j] = '\0';
+}
+
 /* Log through the host's callback. FMI 2.0 defines the message as a printf format, so every '%' is
  * written as "%%". Messages with status fmi2OK only with logging on; warnings and errors always. */
 void log_msg(const Instance *in, fmi2Status status, const char *fmt, ...) {
-    char text[2048], escaped[4096];
+    char text[8192], escaped[16384];
     const char *category = status == fmi2OK ? "logAll" : status == fmi2Warning ? "logStatusWarning"
                          : status == fmi2Discard ? "logStatusDiscard" : status == fmi2Error ? "logStatusError"
                          : "logStatusFatal";
@@ -86,6 +110,24 @@ int refusal(const Instance *in, fmi2ValueReference vr, char *out, size_t n) {
     const VarInfo *vi = &VARS[vr];
     double v = in->c.v[vr];
     char r[40];
+    if (vi->type == VAR_STRING && vi->check == CHECK_CHOICES) {   /* "mode = 'x' is not one of 'a', 'b'" */
+        const char *const *c;
+        const char *value = in->c.s[vi->slot];
+        size_t k;
+        for (c = vi->choices; *c; c++)
+            if (strcmp(*c, value) == 0) return 0;
+        snprintf(out, n, "%s = ", vi->name);
+        k = strlen(out);
+        py_repr_str(value, out + k, n - k);
+        k = strlen(out);
+        for (c = vi->choices; *c && k + 1 < n; c++) {
+            snprintf(out + k, n - k, "%s", c == vi->choices ? " is not one of " : ", ");
+            k = strlen(out);
+            py_repr_str(*c, out + k, n - k);
+            k = strlen(out);
+        }
+        return 1;
+    }
     if (vi->type != VAR_REAL || vi->check == CHECK_NONE) return 0;
     if (vi->lo <= v && v <= vi->hi) {    /* false for NaN */
         double lo = vi->min_param >= 0 ? in->c.v[vi->min_param] : -INFINITY;
@@ -127,26 +169,26 @@ int first_refused(const Instance *in, Causality causality, char *out, size_t n) 
     return 0;
 }
 
-/* AUVParameters.__post_init__'s checks beyond finiteness (auv_model/parameters.py). */
-int parameter_problem(const Instance *in, char *out, size_t n) {
-    const double *v = in->c.v;
-    static const fmi2ValueReference pairs[3][2] = {
-        {VR_T12_min, VR_T12_max}, {VR_T3_min, VR_T3_max}, {VR_delta_R_min, VR_delta_R_max}};
-    int i;
-    if (v[VR_m] - v[VR_X_udot] <= 0 || v[VR_m] - v[VR_Y_vdot] <= 0 || v[VR_I_z] - v[VR_N_rdot] <= 0) {
-        snprintf(out, n, "the inertia matrix M of eq. (3) must be positive definite: "
-                 "need m - X_udot > 0, m - Y_vdot > 0, I_z - N_rdot > 0");
-        return 1;
+/* The first Real output that is not finite (a step must not leave one: fmi2Error), or -1. */
+int first_nonfinite_output(const Instance *in) {
+    int vr;
+    for (vr = 0; vr < N_VARS; vr++)
+        if (VARS[vr].causality == CAUS_OUTPUT && VARS[vr].type == VAR_REAL && !isfinite(in->c.v[vr])) return vr;
+    return -1;
+}
+
+/* A step refused for a bad input (fmu_common.fmi2): fmi2Discard, state unchanged; the same step asked
+ * again with the input still refused, fmi2Error (no host retries forever). */
+fmi2Status refuse_step(Instance *in, double t, const char *reason) {
+    char rt[40];
+    py_repr(t, rt, sizeof rt);
+    if (in->c.refused && in->c.refused_at == t) {
+        log_msg(in, fmi2Error, "step at t = %s refused again, state unchanged: %s (the input is still refused: "
+                "fix it, or reset or restore the FMU)", rt, reason);
+        return fmi2Error;
     }
-    for (i = 0; i < 3; i++) {
-        double lo = v[pairs[i][0]], hi = v[pairs[i][1]];
-        if (lo > hi) {
-            char a[40], b[40];
-            py_repr(lo, a, sizeof a);
-            py_repr(hi, b, sizeof b);
-            snprintf(out, n, "%s = %s exceeds %s = %s", VARS[pairs[i][0]].name, a, VARS[pairs[i][1]].name, b);
-            return 1;
-        }
-    }
-    return 0;
+    in->c.refused = 1;
+    in->c.refused_at = t;
+    log_msg(in, fmi2Discard, "step at t = %s refused, state unchanged: %s", rt, reason);
+    return fmi2Discard;
 }

@@ -1,0 +1,13 @@
+/* What AUVPlantNative.fmu keeps between steps besides its variables (the ModelState of native_instance.h's
+ * Core, so in the FMU state); included by the generated model.h. */
+#ifndef PLANT_STATE_H
+#define PLANT_STATE_H
+
+typedef struct {
+    double x[6];            /* [x, y, psi, u, v, r] */
+    double rudder_applied;  /* rudder angle applied over the last step [rad] */
+    int latched;            /* stuck-at-current fault holds the rudder at latched_angle */
+    double latched_angle;
+} ModelState;
+
+#endif
