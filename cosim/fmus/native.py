@@ -81,6 +81,12 @@ def _plant_slave():
     return AUVPlant(instance_name="dummyInstance", resources=str(ROOT / "fmu_plant"))
 
 
+def _guidance_slave():
+    from fmu_controller.fmus.guidance import Guidance
+
+    return Guidance(instance_name="dummyInstance", resources=str(ROOT / "fmu_controller"))
+
+
 def _plant_dynamics(folder: Path, by_name: dict[str, int]) -> tuple[list[str], list[str]]:
     """auv_plant_dynamics.c (CasADi) and the dynamics' parameter vector P as value references."""
     import casadi as ca
@@ -117,6 +123,9 @@ NATIVE_FMUS = {
         # the paper's plant only: AUVPlant.fmu's sea (current, sensors) is declared last, so leaving it out
         # keeps every other value reference and ModelVariables index
         n_variables=lambda slave: slave.still_water_variables, generate=_plant_dynamics, note=_casadi_note),
+    "GuidanceNative": NativeFmu(
+        "GuidanceNative", _guidance_slave, ("guidance.c", "guidance_state.h"), "guidance_state.h", ("guidance.c",),
+        ("auv_model", "fmu_controller", "fmu_common", "fmu_native")),
 }
 """Every native FMU, by name (cosim/fmus/builder.py lists them in FMUS with script None)."""
 

@@ -1,5 +1,5 @@
 /* A minimal FMI 2.0 co-simulation host in C for AUVPlantNative.fmu (or any FMU with Real and Boolean
- * ports): no Python anywhere in the process. Linux (dlopen) and Windows (LoadLibrary) alike.
+ * ports and String parameters, e.g. GuidanceNative.fmu): no Python anywhere in the process. Linux (dlopen) and Windows (LoadLibrary) alike.
  *
  *   cc docs/examples/native_plant_host.c -o native_plant_host -ldl
  *   ./native_plant_host <unzipped>/binaries/linux64/AUVPlantNative.so '<guid>' [options] < schedule.txt
@@ -7,6 +7,7 @@
  * options: --resources URI   fmuResourceLocation for fmi2Instantiate (a Python FMU needs its resources/)
  *          --time            print, instead of the outputs, each step's wall time: "t cycle doStep" [s],
  *                            the cycle being set inputs, doStep, get outputs (CLOCK_MONOTONIC)
+ *          --string VR=TEXT  a String parameter, set before fmi2EnterInitializationMode (repeatable)
  *
  * stdin: a header, then one row per communication point (whitespace-separated):
  *   R n vr_1 .. vr_n         Real inputs, set before every step
@@ -84,24 +85,31 @@ int main(int argc, char **argv) {
     fmi2ExitInitializationModeTYPE *exit_init;
     fmi2SetRealTYPE *set_real;
     fmi2SetBooleanTYPE *set_boolean;
+    fmi2SetStringTYPE *set_string;
     fmi2GetRealTYPE *get_real;
     fmi2DoStepTYPE *do_step;
     fmi2TerminateTYPE *terminate;
     fmi2FreeInstanceTYPE *free_instance;
     fmi2Component c;
-    unsigned rvr[MAXV], bvr[MAXV], ovr[MAXV], pvr[MAXV];
+    unsigned rvr[MAXV], bvr[MAXV], ovr[MAXV], pvr[MAXV], svr[MAXV];
+    fmi2String sval[MAXV];
     double pval[MAXV], r[MAXV], y[MAXV], t, h, t0, t1, t2, t3;
     fmi2Boolean b[MAXV];
-    int nr, nb, no, np, i, first = 1, python = 0, timing = 0;
+    int nr, nb, no, np, ns = 0, i, first = 1, python = 0, timing = 0;
     const char *resources = "";
 
     for (i = 3; i < argc; i++) {
         if (strcmp(argv[i], "--time") == 0) timing = 1;
         else if (strcmp(argv[i], "--resources") == 0 && i + 1 < argc) resources = argv[++i];
+        else if (strcmp(argv[i], "--string") == 0 && i + 1 < argc && ns < MAXV && strchr(argv[i + 1], '=')) {
+            svr[ns] = (unsigned)strtoul(argv[++i], NULL, 10);
+            sval[ns++] = strchr(argv[i], '=') + 1;
+        }
         else argc = 0;
     }
     if (argc < 3) {
-        fprintf(stderr, "usage: %s <FMU shared library> <GUID> [--resources URI] [--time] < schedule\n", argv[0]);
+        fprintf(stderr, "usage: %s <FMU shared library> <GUID> [--resources URI] [--time] [--string VR=TEXT]... "
+                "< schedule\n", argv[0]);
         return 2;
     }
     lib = LOAD(argv[1]);
@@ -112,11 +120,12 @@ int main(int argc, char **argv) {
     exit_init = (fmi2ExitInitializationModeTYPE *)SYMBOL(lib, "fmi2ExitInitializationMode");
     set_real = (fmi2SetRealTYPE *)SYMBOL(lib, "fmi2SetReal");
     set_boolean = (fmi2SetBooleanTYPE *)SYMBOL(lib, "fmi2SetBoolean");
+    set_string = (fmi2SetStringTYPE *)SYMBOL(lib, "fmi2SetString");
     get_real = (fmi2GetRealTYPE *)SYMBOL(lib, "fmi2GetReal");
     do_step = (fmi2DoStepTYPE *)SYMBOL(lib, "fmi2DoStep");
     terminate = (fmi2TerminateTYPE *)SYMBOL(lib, "fmi2Terminate");
     free_instance = (fmi2FreeInstanceTYPE *)SYMBOL(lib, "fmi2FreeInstance");
-    if (!instantiate || !setup || !enter || !exit_init || !set_real || !set_boolean || !get_real || !do_step
+    if (!instantiate || !setup || !enter || !exit_init || !set_real || !set_boolean || !set_string || !get_real || !do_step
         || !terminate || !free_instance) {
         fprintf(stderr, "%s lacks an FMI 2.0 co-simulation function\n", argv[1]);
         return 1;
@@ -130,6 +139,7 @@ int main(int argc, char **argv) {
     if (c == NULL) { fprintf(stderr, "fmi2Instantiate failed\n"); return 1; }
     CHECK(setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
     CHECK(set_real(c, pvr, (size_t)np, pval));
+    if (ns > 0) CHECK(set_string(c, svr, (size_t)ns, sval));
     CHECK(enter(c));
     while (scanf("%lf %lf", &t, &h) == 2) {
         for (i = 0; i < nr; i++) if (scanf("%lf", &r[i]) != 1) return 2;
