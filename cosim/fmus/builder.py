@@ -45,6 +45,7 @@ FMUS = {
     "BFTC": FmuSpec("BFTC", ROOT / "fmu_controller" / "bftc_slave.py"),
     "Guidance": FmuSpec("Guidance", ROOT / "fmu_controller" / "guidance_slave.py"),
     "AUVPlantNative": FmuSpec("AUVPlantNative", None),   # the plant in C, no Python (cosim.fmus.native)
+    "GuidanceNative": FmuSpec("GuidanceNative", None),   # the guidance in C, no Python (cosim.fmus.native)
 }
 
 

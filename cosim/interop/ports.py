@@ -41,8 +41,9 @@ def _range(var) -> str:
     return f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
 
 
-SAME_PORTS = {"AUVPlantNative": "AUVPlant"}
-"""FMUs whose ports are another's, variable for variable (tests/test_native_plant.py checks it): no table of their own."""
+SAME_PORTS = {"AUVPlantNative": "AUVPlant", "GuidanceNative": "Guidance"}
+"""FMUs whose ports are another's, variable for variable (tests/test_native_plant.py and tests/test_native_guidance.py check
+it): no table of their own."""
 
 
 def ports_markdown(fmus: Optional[dict[str, Path]] = None) -> str:
