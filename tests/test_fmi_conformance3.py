@@ -17,12 +17,12 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Real
 
 from test_fmi_conformance import ERROR, NAMES, OK, Host
 
-WITH_NATIVE = NAMES + ["AUVPlantNative"]        # the native plant answers the same calls the same way
+WITH_NATIVE = NAMES + ["AUVPlantNative", "GuidanceNative"]   # the native FMUs answer the same calls the same way
 
 # non-default parameters that change what initialisation builds (the plant's model, the MPC's horizon and
 # main thrust, the guidance law)
 CHANGED = {"AUVPlant": {"m": 35.0, "psi0": 0.3}, "AUVPlantNative": {"m": 35.0, "psi0": 0.3}, "FTMPC": {"horizon": 20, "Tm": 70.0},
-           "BFTC": {"Tm": 70.0}, "Guidance": {"mode": "los"}}
+           "BFTC": {"Tm": 70.0}, "Guidance": {"mode": "los"}, "GuidanceNative": {"mode": "los"}}
 # outputs that are wall-clock measurements, not results
 CLOCKS = {"solve_time", "iteration_time", "step_time"}
 
@@ -141,7 +141,8 @@ def test_a_state_restored_into_an_instance_that_ran_on_since_continues_as_its_so
 
 @pytest.mark.parametrize("source, target", [("Guidance", "AUVPlant"), ("Guidance", "FTMPC"), ("AUVPlant", "AUVPlantNative"),
                                             ("AUVPlantNative", "AUVPlant"),
-                                            ("AUVPlant", "BFTC"), ("FTMPC", "Guidance")])
+                                            ("AUVPlant", "BFTC"), ("FTMPC", "Guidance"), ("Guidance", "GuidanceNative"),
+                                            ("GuidanceNative", "Guidance"), ("AUVPlantNative", "GuidanceNative")])
 def test_another_fmus_state_is_refused_and_the_instance_steps_on_unchanged(host, source, target):
     s, t, twin = host(source), host(target), host(target)
     initialise(s, {})

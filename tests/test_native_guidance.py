@@ -1,0 +1,303 @@
+"""GuidanceNative.fmu (issue 30): the guidance in C with no Python in it, against Guidance.fmu.
+
+Agreement is asserted bit for bit on every output after initialisation and after every step: in each
+case's closed loop (the master with GuidanceNative in the guidance's place), on random positions in
+every mode and on each mode's boundaries (the switch of eq. 39 exactly at x_switch, the corner's tie,
+a leg's end, the acceptance radius, past the last waypoint); the refusals word for word; the win64 DLL
+under Wine in the example C host against the linux64 library.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import random
+import shutil
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from cosim.config.case import load_case
+from cosim.engine.loop import run_system
+from cosim.engine.system import build_system
+from cosim.fmus import native
+from cosim.fmus.builder import ensure_built
+from cosim.hosting.instance import FmuError, FmuInstance
+from cosim.studies.c_host_speed import HOST_SOURCE, host_input
+
+OUTPUTS = ["psi_ref", "x_ref", "y_ref", "position_error"]
+INPUTS = ["x", "y", "psi"]
+CASES = {"case1": 10.0, "case2": 25.0, "case2_los": 25.0, "case3": 40.0}
+"""each case's closed loop up to past its guidance's switches: eq. (39)'s at about 17.6 s, case 3's corners"""
+
+
+@pytest.fixture(scope="module")
+def native_guidance():
+    if native.c_compiler() is None:
+        pytest.skip("no C compiler: GuidanceNative.fmu cannot be built")
+    return ensure_built(["GuidanceNative"])["GuidanceNative"]
+
+
+def run(path, parameters: dict, positions) -> np.ndarray:
+    """The outputs after initialisation (at the first position) and after a step at each position."""
+    with FmuInstance(path, "guidance") as f:
+        x, y = positions[0]
+        f.initialize(parameters=parameters, inputs={"x": x, "y": y})
+        read = f.reader(OUTPUTS)
+        out = [read()]
+        for k, (x, y) in enumerate(positions):
+            f.set({"x": x, "y": y, "psi": 0.1 * k})
+            f.do_step(0.01 * k, 0.01)
+            out.append(read())
+    return np.array(out, dtype=float)
+
+
+BIT_IDENTICAL = sys.version_info[:2] == (3, 11)
+"""guidance.c computes math.hypot as CPython 3.11 does (3.12 changed its rounding steps): bit for bit there, 1e-12
+(one ulp of a distance) with another Python"""
+
+
+def same(a, b, tolerance: float = 1e-12) -> bool:
+    """Bit for bit (with Python 3.11), else within ``tolerance``."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return a.shape == b.shape and (np.array_equal(a, b) or (not BIT_IDENTICAL and np.max(np.abs(a - b)) <= tolerance))
+
+
+def assert_same(native_fmu, python_fmu, parameters, positions) -> np.ndarray:
+    a, b = run(native_fmu, parameters, positions), run(python_fmu, parameters, positions)
+    assert same(a, b), {n: float(np.max(np.abs(a[:, i] - b[:, i]))) for i, n in enumerate(OUTPUTS)}
+    return a
+
+
+# ------------------------------------------------------------------ the model description
+def test_model_description_is_guidances_with_its_own_identifier_and_sources(native_guidance, guidance_fmu):
+    a, b = read_model_description(str(native_guidance)), read_model_description(str(guidance_fmu))
+    assert a.coSimulation.modelIdentifier == "GuidanceNative" and not a.coSimulation.needsExecutionTool
+    fields = ("name", "valueReference", "type", "causality", "variability", "initial", "start", "min", "max",
+              "unit", "description")
+    assert [[getattr(v, k) for k in fields] for v in a.modelVariables] == \
+           [[getattr(v, k) for k in fields] for v in b.modelVariables]
+    assert {v.name: v.type for v in a.modelVariables if v.type == "String"} == {"mode": "String", "waypoints": "String"}
+    assert [(u.name, str(u.baseUnit)) for u in a.unitDefinitions] == [(u.name, str(u.baseUnit)) for u in b.unitDefinitions]
+    assert (a.defaultExperiment.stopTime, a.defaultExperiment.stepSize) == (b.defaultExperiment.stopTime,
+                                                                             b.defaultExperiment.stepSize)
+    for flag in ("canGetAndSetFMUstate", "canSerializeFMUstate", "canHandleVariableCommunicationStepSize",
+                 "canInterpolateInputs", "canBeInstantiatedOnlyOncePerProcess", "providesDirectionalDerivative"):
+        assert getattr(a.coSimulation, flag) == getattr(b.coSimulation, flag), flag
+    assert [u.variable.name for u in a.outputs] == [u.variable.name for u in b.outputs]
+    names = zipfile.ZipFile(native_guidance).namelist()
+    listed = a.buildConfigurations[0].sourceFileSets[0].sourceFiles
+    assert "guidance.c" in listed and all(f"sources/{f}" in names for f in listed)
+    assert "binaries/linux64/GuidanceNative.so" in names
+    if native.mingw_compiler() is not None:
+        assert "binaries/win64/GuidanceNative.dll" in names
+    assert not [n for n in names if n.startswith("resources/") or n.endswith(".py")]   # no Python in it
+
+
+def test_fmpy_validation_is_clean(native_guidance):
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(native_guidance)) == []
+
+
+# ------------------------------------------------------------------ agreement with Guidance.fmu
+def _case_with(guidance: str, case_name: str, stop_time: float):
+    case = load_case(case_name)
+    case = dataclasses.replace(case, fmus={**case.fmus, "guidance": {**case.fmus["guidance"], "fmu": guidance}})
+    system = dataclasses.replace(build_system(case, "ftmpc", {"fault_info": "oracle"}, validate=False),
+                                 stop_time=stop_time)
+    return run_system(system, "jacobi")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case_name", list(CASES))
+def test_each_cases_closed_loop_with_the_native_guidance_is_bit_identical(native_guidance, fmus, case_name):
+    """FTMPC with oracle fault information: every column of the run (plant, guidance, controller but its
+    clocks) equal to the run with Guidance.fmu, every step."""
+    a, b = _case_with("GuidanceNative", case_name, CASES[case_name]), _case_with("Guidance", case_name,
+                                                                                 CASES[case_name])
+    assert sorted(c for c in a.columns if c.startswith("guidance.")) == sorted(f"guidance.{n}" for n in OUTPUTS)
+    clocks = [c for c in a.columns if c.endswith(("solve_time", "iteration_time", "step_time"))]
+    different = [c for c in a.columns if c not in clocks and not same(a[c].to_numpy(), b[c].to_numpy(), 1e-9)]
+    assert not different, different
+    psi_ref = a["guidance.psi_ref"].to_numpy()
+    if case_name != "case1":
+        assert np.ptp(psi_ref) > 1.0                 # the run reached the switch / the corners
+
+
+def _random_positions(seed: int, n: int = 400, box=(-80.0, 120.0, -120.0, 40.0)):
+    rng = random.Random(seed)
+    return [(rng.uniform(box[0], box[1]), rng.uniform(box[2], box[3])) for _ in range(n)]
+
+
+def _walk(seed: int, n: int = 1500):
+    """A vehicle-like track: 0.5 m steps with a slowly turning course, through every leg of the cases' paths."""
+    rng, x, y, course, out = random.Random(seed), 0.0, 0.0, -1.2, []
+    for _ in range(n):
+        course += rng.gauss(0.0, 0.08)
+        x, y = x + 0.5 * math.cos(course), y + 0.5 * math.sin(course)
+        out.append((x, y))
+    return out
+
+
+MODES = {
+    "heading": {"mode": "heading", "psi_d": 0.7, "x_start": 3.0, "y_start": -2.0},
+    "heading_switch": {"mode": "heading_switch", "psi_d1": 0.3, "psi_d2": 2.0, "x_switch": 20.0, "y_start": -4.0},
+    "case2": {"mode": "heading_switch"},
+    "case2_los": {"mode": "los", "waypoints": "0,0; 55,0; 55,-200", "lookahead": 5.0, "acceptance_radius": 0.1},
+    "case3": {"mode": "los", "waypoints": "0,0; 0,-60; 50,0; 50,-60", "lookahead": 5.0, "acceptance_radius": 2.0},
+    "los_spaced": {"mode": "los", "waypoints": " 1_0.5 , -3 ;\t40,2e1; -1e1,0.25 ; -10, -40;", "lookahead": 0.5,
+                   "acceptance_radius": 0.0},
+}
+
+
+@pytest.mark.parametrize("mode", list(MODES))
+def test_random_positions_and_a_vehicle_track_give_bit_identical_outputs(native_guidance, guidance_fmu, mode):
+    assert_same(native_guidance, guidance_fmu, MODES[mode], _random_positions(len(mode)) + _walk(len(mode)))
+
+
+def test_eq39_switches_exactly_past_x_switch_and_the_corners_tie_goes_to_the_first_leg(native_guidance,
+                                                                                      guidance_fmu):
+    above = math.nextafter(55.0, math.inf)
+    positions = [(55.0, 0.0), (above, 0.0), (55.0, -3.0), (above, -3.0), (54.0, -1.0), (50.0, -5.0),
+                 (54.9, -0.1), (55.0, -200.0), (-10.0, 3.0), (56.0, 1.0)]
+    out = assert_same(native_guidance, guidance_fmu, {"mode": "heading_switch"}, positions)[1:]
+    psi_ref = out[:, 0]
+    assert psi_ref[0] == 0.0 and psi_ref[1] == -math.pi / 2 and psi_ref[2] == 0.0 and psi_ref[3] == -math.pi / 2
+    assert (out[4, 1], out[4, 2]) == (54.0, 0.0)            # equidistant (1 m) from both legs: the first
+    assert (out[5, 1], out[5, 2]) == (50.0, 0.0)
+
+
+def test_los_at_a_legs_end_at_the_acceptance_radius_and_past_the_last_waypoint(native_guidance, guidance_fmu):
+    wp = "0,0; 10,0; 10,10; 20,10"
+    positions = [(7.0, 4.0), (10.0, -3.0), (10.0, 9.0), (30.0, 30.0), (-50.0, 12.0)]
+    out = assert_same(native_guidance, guidance_fmu, {"mode": "los", "waypoints": wp, "acceptance_radius": 5.0},
+                      positions)[1:]
+    assert out[0, 0] != math.pi / 2                            # 5 m from (10, 0) is not within 5 m: leg 1 still
+    radius = math.nextafter(5.0, math.inf)
+    out = assert_same(native_guidance, guidance_fmu, {"mode": "los", "waypoints": wp, "acceptance_radius": radius},
+                      positions)[1:]
+    assert out[0, 1:3] == pytest.approx([10.0, 4.0], abs=1e-12)   # within it: leg 2, along x = 10
+    out = assert_same(native_guidance, guidance_fmu, {"mode": "los", "waypoints": wp, "acceptance_radius": 0.0},
+                      [(10.0, 0.0), (10.0, 10.0), (25.0, 10.0), (0.0, 0.0)])[1:]
+    assert out[0, 0] == pytest.approx(math.pi / 2, abs=1e-15)     # at the leg's end: the next leg
+    assert (out[2, 1], out[2, 2], out[2, 3]) == (25.0, 10.0, 0.0)  # past the last waypoint: its extension
+    assert (out[3, 1], out[3, 2]) == (0.0, 10.0)                   # no way back to an earlier leg
+    jump = assert_same(native_guidance, guidance_fmu, {"mode": "los", "waypoints": wp}, [(20.0, 10.0)])
+    assert jump[0, 0] == 0.0                                   # several legs passed in one update
+
+
+# ------------------------------------------------------------------ the refusals, word for word
+def _initialisation_refusal(path, parameters) -> str:
+    with FmuInstance(path, "guidance") as f:
+        with pytest.raises(FmuError, match="exitInitializationMode"):
+            f.initialize(parameters=parameters)
+        text = [m.message for m in f.messages if m.status in ("ERROR", "FATAL")][0]
+        with pytest.raises(FmuError, match="instance failed earlier"):
+            f.do_step(0.0, 0.01)
+        assert all(math.isfinite(v) for v in f.get(OUTPUTS).values())
+        return text.split("initialisation failed: ", 1)[1].splitlines()[0]
+
+
+BAD = [
+    {"mode": "circle"}, {"mode": ""}, {"mode": "it's"}, {"mode": "LOS"}, {"x_switch": 1e300}, {"psi_d": math.nan},
+    {"lookahead": -math.inf}, {"mode": "heading_switch", "psi_d1": math.pi / 2},
+    {"mode": "heading_switch", "psi_d1": -3.0}, {"mode": "los", "lookahead": 0.0},
+    {"mode": "los", "acceptance_radius": -1e-300},
+    *({"mode": "los", "waypoints": w} for w in [
+        "", "   ", ";", "0,0", "0,0;", "0,0; 1", "0,0; 1,1,1", "0,0; a,1", "0,0; 1,", "0,0; 0x1,1", "0,0; 1__0,1",
+        "0,0; _1,1", "0,0; 1_,1", "0,0; 1e,1", "0,0; .,1", "0,0; 1,inf", "0,0; nan,1", "0,0; 1e400,0", "0,0; -Infinity,0",
+        "0,0; 0,0", "0,0; 1,1; 1,1", "0,0; 1e-400,0", "0,0;; 1,1", "0 0; 1 1", "0,0\n1,1", 'a"b,0; 1,1', "it's,0; 1,1",
+        "x\\y,0; 1,1", "0,0; 1,1\t; 2,\x01"]),
+]
+
+
+@pytest.mark.parametrize("parameters", BAD, ids=lambda p: repr(p)[:60])
+def test_a_bad_parameter_fails_initialisation_with_guidances_words(native_guidance, guidance_fmu, parameters):
+    ours, theirs = _initialisation_refusal(native_guidance, parameters), _initialisation_refusal(guidance_fmu, parameters)
+    assert ours == theirs
+
+
+def test_waypoints_python_reads_are_read_alike(native_guidance, guidance_fmu):
+    """What float() and str.strip() accept: underscores between digits, signs, exponents, inf words in any
+    case refused as not finite, a trailing ';', Unicode spaces."""
+    for text in ["1_000,0; 2e3,+5", "+.5,-0.; 5.,1E-2", "\u00a00,0;\u20031,1\u3000", ";;0,0; 1,1;;"]:
+        assert_same(native_guidance, guidance_fmu, {"mode": "los", "waypoints": text}, [(1.0, 2.0), (900.0, 3.0)])
+
+
+@pytest.mark.parametrize("value", [math.nan, 1e6 * (1 + 1e-15), -math.inf])
+def test_a_bad_input_refuses_the_step_with_guidances_words_and_nothing_latches(native_guidance, guidance_fmu, value):
+    said = []
+    for path in (native_guidance, guidance_fmu):
+        with FmuInstance(path, "guidance") as f:
+            f.initialize(parameters={"mode": "los"})
+            before = f.get(OUTPUTS)
+            f.set({"x": value})
+            with pytest.raises(FmuError):
+                f.do_step(0.0, 0.01)
+            said.append([m.message for m in f.messages if m.status in ("ERROR", "DISCARD")][-1].splitlines()[0])
+            assert f.get(OUTPUTS) == before
+            f.set({"x": 1e6})                                  # at the limit: accepted
+            f.do_step(0.0, 0.01)
+    assert said[0] == said[1] and "input x = " in said[0]
+
+
+def test_a_string_too_long_for_the_native_fmu_is_refused_when_set(native_guidance):
+    with FmuInstance(native_guidance, "guidance") as f:
+        f.setup_experiment()
+        with pytest.raises(FmuError, match="setString"):
+            f.set({"waypoints": "0,0; " * 1000})
+        assert any("more than the 4095 this FMU holds" in m.message for m in f.messages)
+        f.set({"waypoints": "0,0;1,1;" + " " * 4087, "mode": "los"})   # 4095 bytes: accepted
+        f.enter_initialization()
+        f.exit_initialization()
+        assert f.get(["waypoints"])["waypoints"].startswith("0,0;1,1;")
+
+
+# ------------------------------------------------------------------ the win64 DLL under Wine
+def _wine_or_skip():
+    missing = [tool for tool in ("x86_64-w64-mingw32-gcc", "wine") if shutil.which(tool) is None]
+    if missing:
+        pytest.skip(f"{' and '.join(missing)} not installed (Debian: apt-get install gcc-mingw-w64-x86-64 wine "
+                    f"wine64; .ci/run installs them)")
+
+
+def _host_run(command, md, positions, cwd=None, env=None) -> np.ndarray:
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    schedule = host_input(vr, INPUTS, (), OUTPUTS, {"lookahead": 5.0, "acceptance_radius": 2.0},
+                          ((0.01 * k, 0.01, [x, y, 0.0], ()) for k, (x, y) in enumerate(positions)))
+    strings = ["--string", f"{vr['mode']}=los", "--string", f"{vr['waypoints']}=0,0; 0,-60; 50,0; 50,-60"]
+    result = subprocess.run(command + strings, input=schedule, capture_output=True, text=True, timeout=300,
+                            cwd=cwd, env=env)
+    assert result.returncode == 0, result.stderr[-2000:]
+    lines = result.stdout.replace("\r", "").strip().splitlines()
+    return np.array([[float(x) for x in line.split()[1:]] for line in lines[:-1]])
+
+
+def test_the_win64_dll_under_wine_and_the_linux64_library_in_a_c_host_agree(native_guidance, guidance_fmu, tmp_path):
+    """One C host process each, no Python in either: Wine's win64 DLL (its C library's cos, sin, atan2)
+    within 1e-12 of linux64's, which equals Guidance.fmu bit for bit."""
+    _wine_or_skip()
+    folder = tmp_path / "fmu"
+    zipfile.ZipFile(native_guidance).extractall(folder)
+    md = read_model_description(str(native_guidance))
+    positions = _walk(3, 400)
+    host, exe = tmp_path / "host", tmp_path / "host.exe"
+    subprocess.run([native.c_compiler(), str(HOST_SOURCE), "-I", str(folder / "sources"), "-o", str(host), "-ldl"],
+                   check=True)
+    subprocess.run(["x86_64-w64-mingw32-gcc", str(HOST_SOURCE), "-I", str(folder / "sources"), "-o", str(exe),
+                    "-static-libgcc"], check=True)
+    linux = _host_run([str(host), str(folder / "binaries" / "linux64" / "GuidanceNative.so"), md.guid], md, positions,
+                      env={"PATH": "/usr/bin:/bin"})
+    env = dict(os.environ, WINEDEBUG="-all", WINEDLLOVERRIDES="mscoree,mshtml=")
+    env.pop("PYTHONPATH", None)
+    windows = _host_run(["wine", str(exe), str(folder / "binaries" / "win64" / "GuidanceNative.dll"), md.guid], md,
+                        positions, env=env)
+    assert windows.shape == linux.shape == (len(positions) + 1, len(OUTPUTS))
+    assert np.max(np.abs(windows - linux)) <= 1e-12
+    python = run(guidance_fmu, {"mode": "los", "waypoints": "0,0; 0,-60; 50,0; 50,-60", "lookahead": 5.0,
+                                "acceptance_radius": 2.0}, positions)
+    assert same(linux, python)
