@@ -8,11 +8,9 @@ under Wine in the example C host against the linux64 library.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import random
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -21,13 +19,11 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from cosim.config.case import load_case
-from cosim.engine.loop import run_system
-from cosim.engine.system import build_system
 from cosim.fmus import native
 from cosim.fmus.builder import ensure_built
 from cosim.hosting.instance import FmuError, FmuInstance
 from cosim.studies.c_host_speed import HOST_SOURCE, host_input
+from test_native_plant import _case_with, _wine_or_skip, assert_twin_description
 
 OUTPUTS = ["psi_ref", "x_ref", "y_ref", "position_error"]
 INPUTS = ["x", "y", "psi"]
@@ -75,27 +71,12 @@ def assert_same(native_fmu, python_fmu, parameters, positions) -> np.ndarray:
 
 # ------------------------------------------------------------------ the model description
 def test_model_description_is_guidances_with_its_own_identifier_and_sources(native_guidance, guidance_fmu):
-    a, b = read_model_description(str(native_guidance)), read_model_description(str(guidance_fmu))
-    assert a.coSimulation.modelIdentifier == "GuidanceNative" and not a.coSimulation.needsExecutionTool
-    fields = ("name", "valueReference", "type", "causality", "variability", "initial", "start", "min", "max",
-              "unit", "description")
-    assert [[getattr(v, k) for k in fields] for v in a.modelVariables] == \
-           [[getattr(v, k) for k in fields] for v in b.modelVariables]
+    a, b = assert_twin_description(native_guidance, guidance_fmu, "GuidanceNative")
+    assert len(a.modelVariables) == len(b.modelVariables) and len(a.outputs) == len(b.outputs)   # all of them
     assert {v.name: v.type for v in a.modelVariables if v.type == "String"} == {"mode": "String", "waypoints": "String"}
-    assert [(u.name, str(u.baseUnit)) for u in a.unitDefinitions] == [(u.name, str(u.baseUnit)) for u in b.unitDefinitions]
-    assert (a.defaultExperiment.stopTime, a.defaultExperiment.stepSize) == (b.defaultExperiment.stopTime,
-                                                                             b.defaultExperiment.stepSize)
-    for flag in ("canGetAndSetFMUstate", "canSerializeFMUstate", "canHandleVariableCommunicationStepSize",
-                 "canInterpolateInputs", "canBeInstantiatedOnlyOncePerProcess", "providesDirectionalDerivative"):
-        assert getattr(a.coSimulation, flag) == getattr(b.coSimulation, flag), flag
-    assert [u.variable.name for u in a.outputs] == [u.variable.name for u in b.outputs]
-    names = zipfile.ZipFile(native_guidance).namelist()
-    listed = a.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    assert "guidance.c" in listed and all(f"sources/{f}" in names for f in listed)
-    assert "binaries/linux64/GuidanceNative.so" in names
+    assert "guidance.c" in a.buildConfigurations[0].sourceFileSets[0].sourceFiles
     if native.mingw_compiler() is not None:
-        assert "binaries/win64/GuidanceNative.dll" in names
-    assert not [n for n in names if n.startswith("resources/") or n.endswith(".py")]   # no Python in it
+        assert "binaries/win64/GuidanceNative.dll" in zipfile.ZipFile(native_guidance).namelist()
 
 
 def test_fmpy_validation_is_clean(native_guidance):
@@ -104,21 +85,12 @@ def test_fmpy_validation_is_clean(native_guidance):
 
 
 # ------------------------------------------------------------------ agreement with Guidance.fmu
-def _case_with(guidance: str, case_name: str, stop_time: float):
-    case = load_case(case_name)
-    case = dataclasses.replace(case, fmus={**case.fmus, "guidance": {**case.fmus["guidance"], "fmu": guidance}})
-    system = dataclasses.replace(build_system(case, "ftmpc", {"fault_info": "oracle"}, validate=False),
-                                 stop_time=stop_time)
-    return run_system(system, "jacobi")
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("case_name", list(CASES))
 def test_each_cases_closed_loop_with_the_native_guidance_is_bit_identical(native_guidance, fmus, case_name):
     """FTMPC with oracle fault information: every column of the run (plant, guidance, controller but its
     clocks) equal to the run with Guidance.fmu, every step."""
-    a, b = _case_with("GuidanceNative", case_name, CASES[case_name]), _case_with("Guidance", case_name,
-                                                                                 CASES[case_name])
+    a, b = (_case_with(fmu, case_name, CASES[case_name], "guidance") for fmu in ("GuidanceNative", "Guidance"))
     assert sorted(c for c in a.columns if c.startswith("guidance.")) == sorted(f"guidance.{n}" for n in OUTPUTS)
     clocks = [c for c in a.columns if c.endswith(("solve_time", "iteration_time", "step_time"))]
     different = [c for c in a.columns if c not in clocks and not same(a[c].to_numpy(), b[c].to_numpy(), 1e-9)]
@@ -258,13 +230,6 @@ def test_a_string_too_long_for_the_native_fmu_is_refused_when_set(native_guidanc
 
 
 # ------------------------------------------------------------------ the win64 DLL under Wine
-def _wine_or_skip():
-    missing = [tool for tool in ("x86_64-w64-mingw32-gcc", "wine") if shutil.which(tool) is None]
-    if missing:
-        pytest.skip(f"{' and '.join(missing)} not installed (Debian: apt-get install gcc-mingw-w64-x86-64 wine "
-                    f"wine64; .ci/run installs them)")
-
-
 def _host_run(command, md, positions, cwd=None, env=None) -> np.ndarray:
     vr = {v.name: v.valueReference for v in md.modelVariables}
     schedule = host_input(vr, INPUTS, (), OUTPUTS, {"lookahead": 5.0, "acceptance_radius": 2.0},
@@ -301,3 +266,61 @@ def test_the_win64_dll_under_wine_and_the_linux64_library_in_a_c_host_agree(nati
     python = run(guidance_fmu, {"mode": "los", "waypoints": "0,0; 0,-60; 50,0; 50,-60", "lookahead": 5.0,
                                 "acceptance_radius": 2.0}, positions)
     assert same(linux, python)
+
+
+# ------------------------------------------------------------------ a closed loop of native FMUs in one C process
+LOOP_HOST = HOST_SOURCE.parent / "native_loop_host.c"
+LOOP = {"lookahead": 5.0, "acceptance_radius": 2.0, "waypoints": "0,0; 30,0; 60,15; 80,40"}
+
+
+def _loop_run(command, plant_md, guidance_md, env) -> tuple[np.ndarray, str]:
+    """docs/examples/native_loop_host.c: AUVPlantNative at T3 = 60 N and a fixed rudder of -0.05 rad, for 30 s
+    in steps of 10 ms, GuidanceNative (LOS) fed its position; rows of t, plant x, y, psi, guidance outputs."""
+    pv = {v.name: v.valueReference for v in plant_md.modelVariables}
+    gv = {v.name: v.valueReference for v in guidance_md.modelVariables}
+    lines = [f"P 1 {pv['u0']} 1.0", f"Q 2 {gv['lookahead']} {LOOP['lookahead']!r} {gv['acceptance_radius']} "
+             f"{LOOP['acceptance_radius']!r}", f"C 2 {pv['T3']} 60.0 {pv['delta_R_cmd']} -0.05",
+             "L 3 " + " ".join(f"{pv[n]} {gv[n]}" for n in INPUTS), "O 3 " + " ".join(str(pv[n]) for n in INPUTS),
+             "G 4 " + " ".join(str(gv[n]) for n in OUTPUTS), "N 3000 0.01"]
+    strings = ["--string", f"{gv['mode']}=los", "--string", f"{gv['waypoints']}={LOOP['waypoints']}"]
+    result = subprocess.run(command + strings, input="\n".join(lines) + "\n", capture_output=True, text=True,
+                            timeout=300, env=env)
+    assert result.returncode == 0, result.stderr[-2000:]
+    rows = result.stdout.replace("\r", "").strip().splitlines()
+    return np.array([[float(x) for x in row.split()] for row in rows[:-1]]), rows[-1]
+
+
+def test_the_native_plant_and_guidance_run_a_loop_in_one_c_process_on_linux_and_under_wine(native_guidance, fmus,
+                                                                                            guidance_fmu, tmp_path):
+    """Issue 30's loop without a controller: no Python in the process; the guidance's outputs are Guidance.fmu's
+    for the same positions (bit for bit), and the win64 DLLs under Wine give the linux64 run within 1e-9."""
+    if "AUVPlantNative" not in fmus:
+        pytest.skip("AUVPlantNative.fmu was not built (no C compiler)")
+    folders, mds = {}, {}
+    for name in ("AUVPlantNative", "GuidanceNative"):
+        folders[name] = tmp_path / name
+        zipfile.ZipFile(fmus[name]).extractall(folders[name])
+        mds[name] = read_model_description(str(fmus[name]))
+    host = tmp_path / "loop"
+    subprocess.run([native.c_compiler(), str(LOOP_HOST), "-I", str(folders["GuidanceNative"] / "sources"), "-o",
+                    str(host), "-ldl"], check=True)
+    libraries = [str(folders[n] / "binaries" / "linux64" / f"{n}.so") for n in ("AUVPlantNative", "GuidanceNative")]
+    linux, python = _loop_run([str(host), libraries[0], mds["AUVPlantNative"].guid, libraries[1],
+                               mds["GuidanceNative"].guid], mds["AUVPlantNative"], mds["GuidanceNative"],
+                              {"PATH": "/usr/bin:/bin"})
+    assert python == "libpython mapped: no" and linux.shape == (3001, 8)
+    positions = [tuple(row) for row in linux[:-1, 1:3]]          # the position at t feeds the step from t
+    expected = run(guidance_fmu, {"mode": "los", **LOOP}, positions)
+    assert same(linux[:, 4:], expected)
+    assert np.ptp(linux[:, 4]) > 0.5 and linux[-1, 1] > 60.0      # the vehicle went round the legs
+    _wine_or_skip()
+    exe = tmp_path / "loop.exe"
+    subprocess.run(["x86_64-w64-mingw32-gcc", str(LOOP_HOST), "-I", str(folders["GuidanceNative"] / "sources"), "-o",
+                    str(exe), "-static-libgcc"], check=True)
+    env = dict(os.environ, WINEDEBUG="-all", WINEDLLOVERRIDES="mscoree,mshtml=")
+    env.pop("PYTHONPATH", None)
+    dlls = [str(folders[n] / "binaries" / "win64" / f"{n}.dll") for n in ("AUVPlantNative", "GuidanceNative")]
+    windows, _ = _loop_run(["wine", str(exe), dlls[0], mds["AUVPlantNative"].guid, dlls[1], mds["GuidanceNative"].guid],
+                           mds["AUVPlantNative"], mds["GuidanceNative"], env)
+    assert windows.shape == linux.shape
+    assert np.max(np.abs(windows - linux)) <= 1e-9

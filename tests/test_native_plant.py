@@ -79,17 +79,15 @@ def run_open_loop(path, rows, parameters=PARAMETERS):
 
 
 # ------------------------------------------------------------------ the model description
-def test_model_description_is_auvplants_with_its_own_identifier_and_sources(native_fmu, plant_fmu):
-    a, b = read_model_description(str(native_fmu)), read_model_description(str(plant_fmu))
-    assert a.coSimulation.modelIdentifier == "AUVPlantNative" and not a.coSimulation.needsExecutionTool
+def assert_twin_description(native_fmu, python_fmu, identifier: str):
+    """The native FMU's model description is the Python FMU's for the variables it has (the first ones, in order),
+    with its own identifier, its sources listed and inside, a linux64 binary and no Python; (native, Python) back."""
+    a, b = read_model_description(str(native_fmu)), read_model_description(str(python_fmu))
+    assert a.coSimulation.modelIdentifier == identifier and not a.coSimulation.needsExecutionTool
     fields = ("name", "valueReference", "type", "causality", "variability", "initial", "start", "min", "max",
               "unit", "description")
     assert [[getattr(v, k) for k in fields] for v in a.modelVariables] == \
            [[getattr(v, k) for k in fields] for v in b.modelVariables[:len(a.modelVariables)]]
-    # AUVPlant.fmu's variables past those are the sea's (current, sensors), which the native plant has not
-    sea = [v.name for v in b.modelVariables[len(a.modelVariables):]]
-    assert sea and all(n.startswith("current_") or n == "seed" or n.endswith(("_meas", "_valid")) or "noise" in n
-                       or n.startswith(("heading_", "yaw_rate_", "dvl_", "position_", "rudder_")) for n in sea), sea
     assert [(u.name, str(u.baseUnit)) for u in a.unitDefinitions] == [(u.name, str(u.baseUnit)) for u in b.unitDefinitions]
     assert (a.defaultExperiment.stopTime, a.defaultExperiment.stepSize) == (b.defaultExperiment.stopTime,
                                                                              b.defaultExperiment.stepSize)
@@ -100,8 +98,17 @@ def test_model_description_is_auvplants_with_its_own_identifier_and_sources(nati
     names = zipfile.ZipFile(native_fmu).namelist()
     listed = a.buildConfigurations[0].sourceFileSets[0].sourceFiles
     assert listed and all(f"sources/{f}" in names for f in listed)
-    assert "binaries/linux64/AUVPlantNative.so" in names
+    assert f"binaries/linux64/{identifier}.so" in names
     assert not [n for n in names if n.startswith("resources/") or n.endswith(".py")]   # no Python in it
+    return a, b
+
+
+def test_model_description_is_auvplants_with_its_own_identifier_and_sources(native_fmu, plant_fmu):
+    a, b = assert_twin_description(native_fmu, plant_fmu, "AUVPlantNative")
+    # AUVPlant.fmu's variables past those are the sea's (current, sensors), which the native plant has not
+    sea = [v.name for v in b.modelVariables[len(a.modelVariables):]]
+    assert sea and all(n.startswith("current_") or n == "seed" or n.endswith(("_meas", "_valid")) or "noise" in n
+                       or n.startswith(("heading_", "yaw_rate_", "dvl_", "position_", "rudder_")) for n in sea), sea
 
 
 def test_fmpy_validation_is_clean(native_fmu):
@@ -124,9 +131,10 @@ def test_open_loop_with_every_fault_switching_agrees_with_auvplant_to_1e_9(nativ
     assert np.ptp(frozen) == 0.0 and frozen[0] != 0.2            # frozen at its own angle, not alpha
 
 
-def _case_with(plant: str, case_name: str = "case1", stop_time: float = 10.0):
+def _case_with(plant: str, case_name: str = "case1", stop_time: float = 10.0, instance: str = "plant"):
+    """The case's FTMPC run (oracle fault information) up to ``stop_time`` with the FMU ``plant`` in ``instance``."""
     case = load_case(case_name)
-    case = dataclasses.replace(case, fmus={**case.fmus, "plant": {**case.fmus["plant"], "fmu": plant}})
+    case = dataclasses.replace(case, fmus={**case.fmus, instance: {**case.fmus[instance], "fmu": plant}})
     system = dataclasses.replace(build_system(case, "ftmpc", {"fault_info": "oracle"}, validate=False),
                                  stop_time=stop_time)
     return run_system(system, "jacobi")

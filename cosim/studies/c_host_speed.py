@@ -51,7 +51,8 @@ def build_host() -> Path:
     if cc is None:
         raise HostUnavailable("no C compiler (install gcc or set CC): the C host cannot be built")
     command = [cc, "-O2", str(HOST_SOURCE), "-I", str(fmi_headers()), "-ldl"]
-    digest = hashlib.sha256(HOST_SOURCE.read_bytes() + repr(command).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(HOST_SOURCE.read_bytes() + (HOST_SOURCE.parent / "fmi2_host.h").read_bytes()
+                            + repr(command).encode()).hexdigest()[:16]
     host = BUILD_DIR / ".host" / f"native_plant_host-{digest}"
     if not host.exists():
         host.parent.mkdir(parents=True, exist_ok=True)
