@@ -263,7 +263,7 @@ print(rss() - before, len(sys.path) - paths)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/statm")
-@pytest.mark.parametrize("name", ["AUVPlant", "FTMPC", "BFTC", "Guidance", "AUVPlantNative"])
+@pytest.mark.parametrize("name", ["AUVPlant", "FTMPC", "BFTC", "Guidance", "AUVPlantNative", "GuidanceNative"])
 def test_instantiate_free_cycles_grow_the_host_by_less_than_a_tenth_of_a_kB_each(fmus, name):
     if name not in fmus:
         pytest.skip(f"{name}.fmu was not built (no C compiler)")

@@ -69,7 +69,7 @@ class Harness:
 
 @pytest.fixture(scope="module")
 def harnesses(fmus):
-    made = {name: Harness(fmus[name], name) for name in FMUS if name in fmus}   # AUVPlantNative needs a C compiler
+    made = {name: Harness(fmus[name], name) for name in FMUS if name in fmus}   # the native FMUs need a C compiler
     yield made
     for h in made.values():
         h.f.close()
@@ -79,7 +79,7 @@ OPS = st.lists(st.sampled_from(["valid", "boundary", "bad", "step", "step", "sav
                min_size=1, max_size=12)
 
 
-FMUS = ("AUVPlant", "FTMPC", "BFTC", "Guidance", "AUVPlantNative")
+FMUS = ("AUVPlant", "FTMPC", "BFTC", "Guidance", "AUVPlantNative", "GuidanceNative")
 
 
 @pytest.mark.parametrize("name", FMUS)
