@@ -2,7 +2,7 @@
 
 pythonfmu's builder writes each FMU (resources, model description); its linux64 binary is then
 replaced by the project's own (``cosim.fmus.binary``, source ``fmu_common/native/fmi2_python.c``).
-``AUVPlantNative`` is C with no Python in it, built by :mod:`cosim.fmus.native`.
+``AUVPlantNative`` and ``GuidanceNative`` are C with no Python in them, built by :mod:`cosim.fmus.native`.
 pythonfmu's builder imports the FMU's script in this process and inserts folders into ``sys.path``;
 ``build_one`` puts ``sys.path`` back as it was afterwards.
 
