@@ -35,7 +35,7 @@ typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_STEP_COMPLETE, PH
 
 typedef struct {            /* everything an FMU state holds */
     double v[N_VARS];       /* every Real and Boolean variable by value reference (Booleans as 0/1) */
-    char s[N_STRINGS > 0 ? N_STRINGS : 1][STRING_CAP];   /* the String variables, by VarInfo.slot */
+    char s[N_STRINGS > 0 ? N_STRINGS : 1][N_STRINGS > 0 ? STRING_CAP : 1];   /* the Strings, by VarInfo.slot */
     ModelState m;           /* what the model keeps between steps (its <model>_state.h) */
     double last_time;       /* end of the last successful step (fmi2LastSuccessfulTime); the start time before */
     int stop_defined;       /* fmi2SetupExperiment's stop time: a step ending past it is refused */
