@@ -48,23 +48,58 @@ void py_repr(double v, char *out, size_t n) {
     snprintf(out, n, "%s%s", tmp[0] == '-' ? "-" : "", body);
 }
 
+/* The code point of the UTF-8 sequence at p and its length in *len; -1 (length 1) for a byte that does not
+ * start a valid sequence. */
+static long utf8_at(const unsigned char *p, int *len) {
+    long c;
+    int n, i;
+    if (p[0] < 0x80) { *len = 1; return p[0]; }
+    n = p[0] >= 0xf0 && p[0] <= 0xf4 ? 4 : p[0] >= 0xe0 ? 3 : p[0] >= 0xc2 && p[0] < 0xe0 ? 2 : 0;
+    *len = 1;
+    if (n == 0) return -1;
+    c = p[0] & (0x7f >> n);
+    for (i = 1; i < n; i++) {
+        if ((p[i] & 0xc0) != 0x80) return -1;
+        c = (c << 6) | (p[i] & 0x3f);
+    }
+    if ((n == 3 && c < 0x800) || (n == 4 && (c < 0x10000 || c > 0x10ffff)) || (c >= 0xd800 && c <= 0xdfff)) return -1;
+    *len = n;
+    return c;
+}
+
+/* str.isprintable() of a character beyond ASCII, for the ones a text may hold by accident: the C1 controls,
+ * the Unicode spaces and separators, the format characters of general punctuation, private use, the BOM.
+ * (Python's full table also has the rarer format characters and every unassigned code point.) */
+static int printable(long c) {
+    return !((c >= 0x80 && c <= 0xa0) || c == 0xad || c == 0x61c || c == 0x1680 || c == 0x180e
+             || (c >= 0x2000 && c <= 0x200f) || (c >= 0x2028 && c <= 0x202f) || (c >= 0x205f && c <= 0x206f)
+             || c == 0x3000 || (c >= 0xe000 && c <= 0xf8ff) || c == 0xfeff || (c >= 0xfff9 && c <= 0xfffb)
+             || c == 0xfffe || c == 0xffff || c >= 0xf0000);
+}
+
 /* repr() of a Python str: quoted with ' (with " when it holds a ' and no "), backslash escapes for the
- * quote, \\, \t, \n, \r and the other ASCII control characters (\xNN); bytes from 0x80 on (UTF-8) are
- * copied as they are (printable characters, as repr() keeps them). Truncated to n - 1 bytes. */
+ * quote, \\, \t, \n, \r, the other ASCII control characters (\xNN) and the characters beyond ASCII that
+ * are not printable (\xNN, \uNNNN, \UNNNNNNNN); the others copied as they are (UTF-8). A byte that is not
+ * UTF-8 is copied too (Python's str has none). Truncated to n - 1 bytes. */
 void py_repr_str(const char *s, char *out, size_t n) {
     char quote = strchr(s, '\'') != NULL && strchr(s, '"') == NULL ? '"' : '\'';
-    char esc[8];
+    char esc[16];
     size_t j = 0, k;
     const unsigned char *p;
+    long c;
+    int len;
     if (n < 2) { if (n) out[0] = '\0'; return; }
     out[j++] = quote;
-    for (p = (const unsigned char *)s; *p && j < n - 1; p++) {
+    for (p = (const unsigned char *)s; *p && j < n - 1; p += len) {
+        c = utf8_at(p, &len);
         if (*p == '\\' || *p == (unsigned char)quote) snprintf(esc, sizeof esc, "\\%c", *p);
         else if (*p == '\t') snprintf(esc, sizeof esc, "\\t");
         else if (*p == '\n') snprintf(esc, sizeof esc, "\\n");
         else if (*p == '\r') snprintf(esc, sizeof esc, "\\r");
         else if (*p < 0x20 || *p == 0x7f) snprintf(esc, sizeof esc, "\\x%02x", *p);
-        else { esc[0] = (char)*p; esc[1] = '\0'; }
+        else if (c >= 0x80 && !printable(c))
+            snprintf(esc, sizeof esc, c < 0x100 ? "\\x%02lx" : c < 0x10000 ? "\\u%04lx" : "\\U%08lx", c);
+        else { memcpy(esc, p, (size_t)len); esc[len] = '\0'; }
         for (k = 0; esc[k] && j < n - 1; k++) out[j++] = esc[k];
     }
     if (j < n - 1) out[j++] = quote;

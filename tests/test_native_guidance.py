@@ -200,6 +200,44 @@ def test_waypoints_python_reads_are_read_alike(native_guidance, guidance_fmu):
         assert_same(native_guidance, guidance_fmu, {"mode": "los", "waypoints": text}, [(1.0, 2.0), (900.0, 3.0)])
 
 
+def _outcomes(path, texts) -> list:
+    """Per text, the outputs at (3, -2) with these waypoints or the reason initialisation failed (one instance,
+    reset between them)."""
+    from test_fmi_conformance import ERROR, Host
+    h, out = Host(path), []
+    try:
+        for text in texts:
+            assert h.raw["fmi2Reset"](h.c) == 0
+            h.log.clear()
+            if h.initialise({"mode": "los", "waypoints": text}, {"x": 3.0, "y": -2.0}) == 0:
+                out.append(h.outputs())
+            else:
+                out.append([m for s, m in h.log if s >= ERROR][0].split("failed: ", 1)[1].splitlines()[0])
+    finally:
+        h.close()
+    return out
+
+
+def test_random_waypoint_strings_are_read_or_refused_alike(native_guidance, guidance_fmu):
+    """300 strings of digits, signs, points, exponents, inf/nan words, separators, ASCII and Unicode spaces and
+    characters repr() escapes (found: U+00A0 and U+2003 shown as they are, where repr() escapes them)."""
+    rng = random.Random(30)
+    alphabet = [*"0123456789,;. _-+eEinfaINFty\t", "nan", "inf", "1", ",", ";", " ", "\u00a0", "\u2003", "\x85",
+                "\u200b", "\u00ad", "\u00e9", "'", '"', "\\"]
+    texts = []
+    for _ in range(300):
+        if rng.random() < 0.5:
+            texts.append("".join(rng.choice(alphabet) for _ in range(rng.randint(0, 14))))
+        else:
+            pairs = (f"{rng.choice(['', '-', '+'])}{rng.randint(0, 3)}{rng.choice(['', '.5', 'e1', '_0', '.'])},"
+                     f"{rng.randint(-2, 2)}" for _ in range(rng.randint(0, 4)))
+            texts.append("; ".join(pairs) + rng.choice(["", ";", " ", ";;", "\t"]))
+    ours, theirs = _outcomes(native_guidance, texts), _outcomes(guidance_fmu, texts)
+    different = [(t, a, b) for t, a, b in zip(texts, ours, theirs) if a != b]
+    assert not different, different[:3]
+    assert sum(isinstance(a, list) for a in ours) > 50                          # many are valid
+
+
 @pytest.mark.parametrize("value", [math.nan, 1e6 * (1 + 1e-15), -math.inf])
 def test_a_bad_input_refuses_the_step_with_guidances_words_and_nothing_latches(native_guidance, guidance_fmu, value):
     said = []
