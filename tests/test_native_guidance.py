@@ -200,19 +200,27 @@ def test_waypoints_python_reads_are_read_alike(native_guidance, guidance_fmu):
         assert_same(native_guidance, guidance_fmu, {"mode": "los", "waypoints": text}, [(1.0, 2.0), (900.0, 3.0)])
 
 
-def _outcomes(path, texts) -> list:
-    """Per text, the outputs at (3, -2) with these waypoints or the reason initialisation failed (one instance,
-    reset between them)."""
+def _outcomes(path, cases) -> list:
+    """Per case (parameters, positions): the reason initialisation failed, or the outputs after it (at the first
+    position) and after a step at each position, up to a step that fails (its status and reason). One instance,
+    reset between the cases."""
     from test_fmi_conformance import ERROR, Host
     h, out = Host(path), []
     try:
-        for text in texts:
+        for parameters, positions in cases:
             assert h.raw["fmi2Reset"](h.c) == 0
             h.log.clear()
-            if h.initialise({"mode": "los", "waypoints": text}, {"x": 3.0, "y": -2.0}) == 0:
-                out.append(h.outputs())
-            else:
+            if h.initialise(parameters, {"x": positions[0][0], "y": positions[0][1]}) != 0:
                 out.append([m for s, m in h.log if s >= ERROR][0].split("failed: ", 1)[1].splitlines()[0])
+                continue
+            rows = [h.outputs()]
+            for k, (x, y) in enumerate(positions):
+                assert h.set_named({"x": x, "y": y}) == 0
+                status = h.step(0.01 * k)
+                rows.append(h.outputs() if status == 0 else (status, h.log[-1][1].splitlines()[0]))
+                if status != 0:
+                    break
+            out.append(rows)
     finally:
         h.close()
     return out
@@ -232,10 +240,41 @@ def test_random_waypoint_strings_are_read_or_refused_alike(native_guidance, guid
             pairs = (f"{rng.choice(['', '-', '+'])}{rng.randint(0, 3)}{rng.choice(['', '.5', 'e1', '_0', '.'])},"
                      f"{rng.randint(-2, 2)}" for _ in range(rng.randint(0, 4)))
             texts.append("; ".join(pairs) + rng.choice(["", ";", " ", ";;", "\t"]))
-    ours, theirs = _outcomes(native_guidance, texts), _outcomes(guidance_fmu, texts)
+    cases = [({"mode": "los", "waypoints": t}, [(3.0, -2.0)]) for t in texts]
+    ours, theirs = _outcomes(native_guidance, cases), _outcomes(guidance_fmu, cases)
     different = [(t, a, b) for t, a, b in zip(texts, ours, theirs) if a != b]
     assert not different, different[:3]
     assert sum(isinstance(a, list) for a in ours) > 50                          # many are valid
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")   # Guidance.fmu's np.hypot of such legs
+def test_extreme_parameters_waypoints_and_positions_give_the_same_outputs_or_the_same_failure(native_guidance,
+                                                                                             guidance_fmu):
+    """200 random set-ups of every mode with values from 5e-324 to 1.7e308 (parameters up to their limits,
+    waypoints beyond: legs of infinite length) and positions up to +-1e6 m, and a leg whose reference point
+    overflows: the same outputs after every step, or the same failure ("output x_ref = inf is not finite")."""
+    rng = random.Random(39)
+    magnitudes = [0.0, 5e-324, 1e-300, 1e-10, 1.0, 55.0, 1e5, 1e6, 1e150, 1e300, 1.7e308]
+
+    def number(limit=math.inf):
+        value = rng.choice([-1, 1]) * rng.choice(magnitudes) * rng.choice([1.0, 1.5, 0.7])
+        return value if abs(value) <= limit else rng.choice([limit, -limit, 3.0])
+    cases = []
+    for _ in range(200):
+        parameters = {"mode": rng.choice(["heading", "heading_switch", "los"])}
+        for name in ("psi_d", "x_start", "y_start", "psi_d1", "psi_d2", "x_switch", "lookahead", "acceptance_radius"):
+            if rng.random() < 0.3:
+                parameters[name] = number(1e6)
+        if parameters["mode"] == "los":
+            parameters["waypoints"] = "; ".join(f"{number()!r},{number()!r}" for _ in range(rng.randint(2, 5)))
+        cases.append((parameters, [(number(1e6), number(1e6)) for _ in range(5)]))
+    cases.append(({"mode": "los", "waypoints": "-1.7e308,-1.7e308; 1.7e308,1.7e308"}, [(0.0, 0.0)]))   # overflows
+    ours, theirs = _outcomes(native_guidance, cases), _outcomes(guidance_fmu, cases)
+    different = [(c, a, b) for c, a, b in zip(cases, ours, theirs) if a != b]
+    assert not different, different[:3]
+    failed = [a for a in ours if isinstance(a, str)]
+    assert ours[-1].startswith("output ") and ours[-1].endswith("is not finite")
+    assert any("must be > 0" in a for a in failed) and len(failed) < 60      # mostly outputs, some refusals
 
 
 @pytest.mark.parametrize("value", [math.nan, 1e6 * (1 + 1e-15), -math.inf])
