@@ -14,6 +14,7 @@ import random
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +26,7 @@ from cosim.hosting.instance import FmuError, FmuInstance
 from cosim.studies.c_host_speed import HOST_SOURCE, host_input
 from test_native_plant import _case_with, _wine_or_skip, assert_twin_description
 
+ROOT = Path(__file__).resolve().parent.parent
 OUTPUTS = ["psi_ref", "x_ref", "y_ref", "position_error"]
 INPUTS = ["x", "y", "psi"]
 CASES = {"case1": 10.0, "case2": 25.0, "case2_los": 25.0, "case3": 40.0}
@@ -98,6 +100,17 @@ def test_each_cases_closed_loop_with_the_native_guidance_is_bit_identical(native
     psi_ref = a["guidance.psi_ref"].to_numpy()
     if case_name != "case1":
         assert np.ptp(psi_ref) > 1.0                 # the run reached the switch / the corners
+
+
+def test_a_case_file_can_choose_the_native_guidance(native_guidance, fmus, tmp_path):
+    """Validated as the master validates a case (ports, units, the required inputs x and y connected)."""
+    from cosim.config.case import load_case
+    from cosim.engine.system import build_system
+    text = (ROOT / "cosim" / "cases" / "case3.toml").read_text()
+    assert text.count('fmu = "Guidance"') == 1
+    (tmp_path / "native.toml").write_text(text.replace('fmu = "Guidance"', 'fmu = "GuidanceNative"'))
+    system = build_system(load_case(tmp_path / "native.toml"), "bftc")
+    assert Path(system.fmu("guidance").fmu).name == "GuidanceNative.fmu"
 
 
 def _random_positions(seed: int, n: int = 400, box=(-80.0, 120.0, -120.0, 40.0)):
