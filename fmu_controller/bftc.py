@@ -131,7 +131,8 @@ from auv_model.integrate import rk4_step
 from auv_model.parameters import AUVParameters, TABLE1
 from fmu_common.settings import check_ranges, setting
 from auv_model.compiled import BufferedFunction
-from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, STATUS_SOLVED, Command, FaultInfo, Measurement
+from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, STATUS_SOLVED, Command, Measurement
+from fmu_common.faults import FaultState
 
 __all__ = ["BFTCGains", "BacksteppingFTC", "GAIN_MAX", "allocate", "region_gradient", "box_least_squares"]
 
@@ -231,7 +232,7 @@ def _active_sets(n: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     return _ACTIVE_SETS[n]
 
 
-def allocate(u: float, Y_d: float, N_d: float, fault: FaultInfo, Tm: float,
+def allocate(u: float, Y_d: float, N_d: float, fault: FaultState, Tm: float,
              w_sway: float = 0.01, reg: float = 1e-4, p: AUVParameters = TABLE1) -> tuple[np.ndarray, float, float]:
     """Allocate the demand [Y_d, N_d] to the actuators; return (Theta, Y, N) with Theta clipped.
 
@@ -248,10 +249,10 @@ def allocate(u: float, Y_d: float, N_d: float, fault: FaultInfo, Tm: float,
     hi = np.array([p.T12_max, p.T12_max, p.delta_R_max])
     w = np.array([w_sway, 1.0])
     if fault.rudder_stuck:
-        tc = np.asarray(model.tau_c(u, Tm, fault.alpha, p))[1:3]
+        tc = np.asarray(model.tau_c(u, Tm, fault.rudder_stuck_angle, p))[1:3]
         cols = [0, 1]
         x = box_least_squares(B[:, cols], target - tc, w, np.diag(reg / scale[:2] ** 2), lo[:2], hi[:2])
-        Theta = np.array([x[0], x[1], Tm, fault.alpha])
+        Theta = np.array([x[0], x[1], Tm, fault.rudder_stuck_angle])
         achieved = B[:, cols] @ x + tc
     else:
         cols = [0, 1, 3]
@@ -311,11 +312,11 @@ class BacksteppingFTC:
         self._yaw()
         return float(self._yaw.res[0][0])
 
-    def predict(self, state: np.ndarray, fault: FaultInfo) -> np.ndarray:
+    def predict(self, state: np.ndarray, fault: FaultState) -> np.ndarray:
         """State one sample ahead under the command on its way (believed actuators + theta_hat)."""
         Theta = model.saturate(self.Theta_prev, self.p)
         Theta = model.apply_thruster_effectiveness(Theta, *fault.effectiveness)
-        Theta = model.apply_rudder_stuck(Theta, fault.rudder_stuck, fault.alpha)
+        Theta = model.apply_rudder_stuck(Theta, fault.rudder_stuck, fault.rudder_stuck_angle)
         pred = self._predictor
         pred.args[0][:] = state
         pred.args[1][:] = Theta
@@ -324,7 +325,7 @@ class BacksteppingFTC:
         return pred.res[0].copy()
 
     # ------------------------------------------------------------------ the law
-    def step(self, meas: Measurement, psi_ref: float, fault: FaultInfo = FaultInfo()) -> Command:
+    def step(self, meas: Measurement, psi_ref: float, fault: FaultState = FaultState()) -> Command:
         g, m33, T = self.g, self.m33, self.T
         state = meas.state
         if g.delay_compensation:

@@ -1,4 +1,5 @@
-"""Signals exchanged between the controller FMUs and the algorithms inside them."""
+"""Signals exchanged between the controller FMUs and the algorithms inside them (the fault state a law
+is given: :class:`fmu_common.faults.FaultState`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -35,31 +36,6 @@ class Measurement:
     def state(self) -> np.ndarray:
         """[x, y, psi, u, v, r]"""
         return np.array([self.x, self.y, self.psi, self.u, self.v, self.r])
-
-
-@dataclass(frozen=True)
-class FaultInfo:
-    """What the controller believes about its actuators.
-
-    The rudder: stuck or not, and at which angle alpha. The auxiliary thrusters: effectiveness
-    e1, e2 in [0, 1] (applied T_i = e_i * command, 0 = dead). ``rudder_stuck_at_current`` is
-    an oracle's message only ("the rudder froze now, at its measured angle"); the supervisor
-    turns it into ``rudder_stuck`` with the latched measured angle before the law sees it.
-    """
-
-    rudder_stuck: bool = False
-    alpha: float = 0.0
-    T1_effectiveness: float = 1.0
-    T2_effectiveness: float = 1.0
-    rudder_stuck_at_current: bool = False
-
-    @property
-    def effectiveness(self) -> tuple[float, float]:
-        return (float(self.T1_effectiveness), float(self.T2_effectiveness))
-
-    @property
-    def thrusters_healthy(self) -> bool:
-        return self.T1_effectiveness == 1.0 and self.T2_effectiveness == 1.0
 
 
 @dataclass(frozen=True)

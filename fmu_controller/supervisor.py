@@ -13,7 +13,8 @@ from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.estimation.effectiveness import EffectivenessEstimator, EffectivenessEstimatorSettings
 from fmu_controller.estimation.state_filter import StateFilter
 from fmu_controller.settings import FAULT_INFO
-from fmu_controller.signals import Command, FaultInfo, Measurement
+from fmu_controller.signals import Command, Measurement
+from fmu_common.faults import FaultState
 
 
 @dataclass
@@ -58,8 +59,8 @@ class Supervisor:
         if self.fault_info not in FAULT_INFO:
             raise ValueError(f"fault_info = {self.fault_info!r}; use one of {', '.join(map(repr, FAULT_INFO))}")
 
-    def sample(self, meas: Measurement, psi_ref: float, oracle: FaultInfo = FaultInfo(),
-               rudder_valid: bool = True, valid: dict | None = None) -> tuple[Command, FaultInfo]:
+    def sample(self, meas: Measurement, psi_ref: float, oracle: FaultState = FaultState(),
+               rudder_valid: bool = True, valid: dict | None = None) -> tuple[Command, FaultState]:
         """One sample. ``rudder_valid`` False (a rudder sensor fault, or no fresh rudder sample): the
         measured angle is replaced by the last valid one and not fed to the detector. ``valid``: each
         sensor channel's valid flag by name (for the state filter; missing: valid)."""
@@ -83,8 +84,8 @@ class Supervisor:
             self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, known.rudder_stuck, **extra)
         else:
             e = self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, detected, **extra)
-            known = FaultInfo(detected, self.detector.alpha_est if detected else 0.0, float(e[0]), float(e[1]))
-        cmd = self.law.step(meas, psi_ref, known if self.fault_tolerant else FaultInfo())
+            known = FaultState.belief(detected, self.detector.alpha_est if detected else 0.0, (float(e[0]), float(e[1])))
+        cmd = self.law.step(meas, psi_ref, known if self.fault_tolerant else FaultState())
         self.detector.published(cmd.delta_R_cmd)
         self.thrusters.published((cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd))
         if self.state_filter is not None:
@@ -111,15 +112,12 @@ class Supervisor:
             return (1.0, 1.0)
         return (float(self.thrusters.reported[0]), float(self.thrusters.reported[1]))
 
-    def _oracle(self, meas: Measurement, oracle: FaultInfo) -> FaultInfo:
-        if oracle.rudder_stuck_at_current:
-            if self.oracle_latched_alpha is None:
-                self.oracle_latched_alpha = float(meas.delta_R_meas)
-        else:
-            self.oracle_latched_alpha = None
-        if oracle.rudder_stuck or self.oracle_latched_alpha is None:
-            return FaultInfo(oracle.rudder_stuck, oracle.alpha, oracle.T1_effectiveness, oracle.T2_effectiveness)
-        return FaultInfo(True, self.oracle_latched_alpha, oracle.T1_effectiveness, oracle.T2_effectiveness)
+    def _oracle(self, meas: Measurement, oracle: FaultState) -> FaultState:
+        """The oracle's message as a belief: a rudder stuck at its current angle becomes one stuck at the
+        measured angle of the sample the fault started (the plant's rule, :meth:`FaultState.latch`)."""
+        self.oracle_latched_alpha = oracle.latch(self.oracle_latched_alpha, meas.delta_R_meas)
+        held, angle = oracle.held_rudder(self.oracle_latched_alpha, meas.delta_R_meas)
+        return FaultState.belief(held, angle if held else oracle.rudder_stuck_angle, oracle.effectiveness)
 
     def to_dict(self) -> dict:
         return {"detector": self.detector.to_dict(), "law": self.law.to_dict(),

@@ -15,11 +15,10 @@ parameters and the built-in disturbance folded in. Without CasADi in the host (o
 Faults (all from ``auv_model.model``):
 
 * loss of effectiveness of T1 / T2: the applied thrust is e_i * sat(T_i), e_i in [0, 1];
-* rudder stuck at a given angle alpha (``rudder_stuck``);
-* rudder stuck at its current angle (``stuck_at_current``): at the first step it is set, the
-  rudder freezes at the angle it was applying (``rudder_applied``, latched in
-  ``rudder_latched``) and keeps it until the fault is cleared. ``rudder_stuck`` takes
-  precedence when both are set.
+* the rudder stuck at a given angle alpha, or at its current angle: at the first step that fault is
+  set, the rudder freezes at the angle it was applying (``rudder_applied``, latched in
+  ``rudder_latched``) and keeps it until the fault is cleared; the given angle takes precedence
+  when both are set (the rules: :class:`fmu_common.faults.FaultState`, one value per step).
 
 Ocean current (``current``, :mod:`fmu_plant.current`): when it is active the right-hand side is
 :func:`auv_model.model.state_derivative_in_current` (the hydrodynamic terms and the rudder in the
@@ -40,6 +39,7 @@ from auv_model.disturbance import SinusoidalDisturbance
 from auv_model.compiled import BufferedFunction, CompiledRK4, casadi_available
 from auv_model.integrate import integrate
 from auv_model.parameters import AUVParameters, TABLE1
+from fmu_common.faults import HEALTHY, FaultState
 from fmu_plant.current import CurrentSpeed, OceanCurrent
 
 
@@ -167,34 +167,28 @@ class AUVPlantModel:
         :meth:`applied_actuators` and on CasADi symbols inside the compiled step of :meth:`advance`."""
         return actuator_chain(self.params, Theta_cmd, e1, e2, hold, angle)
 
-    def rudder_hold(self, rudder_stuck: bool, stuck_angle: float, stuck_at_current: bool) -> tuple[bool, float]:
-        """(held, angle) of the rudder faults: stuck at alpha (checked against eq. 6's range), else frozen
-        at the latched angle (before :meth:`latch` has run, the angle applied over the last step)."""
-        if rudder_stuck:
-            if not (self.params.delta_R_min <= stuck_angle <= self.params.delta_R_max):
-                raise ValueError(f"rudder_stuck_angle = {stuck_angle} rad lies outside the rudder range "
-                                 f"[{self.params.delta_R_min}, {self.params.delta_R_max}] rad (eq. 6)")
-            return True, stuck_angle
-        if stuck_at_current:
-            return True, self.rudder_applied if self.rudder_latched is None else self.rudder_latched
-        return False, 0.0
+    def rudder_hold(self, fault: FaultState) -> tuple[bool, float]:
+        """(held, angle) of the rudder faults (:meth:`FaultState.held_rudder`), a stuck angle checked against
+        eq. 6's range; before :meth:`latch` has run, a stuck-at-current rudder is at the angle applied over
+        the last step."""
+        if fault.rudder_stuck and not (self.params.delta_R_min <= fault.rudder_stuck_angle <= self.params.delta_R_max):
+            raise ValueError(f"rudder_stuck_angle = {fault.rudder_stuck_angle} rad lies outside the rudder range "
+                             f"[{self.params.delta_R_min}, {self.params.delta_R_max}] rad (eq. 6)")
+        return fault.held_rudder(self.rudder_latched, self.rudder_applied)
 
-    def applied_actuators(self, Theta_cmd, rudder_stuck: bool, stuck_angle: float,
-                          effectiveness=(1.0, 1.0), stuck_at_current: bool = False) -> np.ndarray:
+    def applied_actuators(self, Theta_cmd, fault: FaultState = HEALTHY) -> np.ndarray:
         """Theta actually applied: saturated command, thruster effectiveness, then the stuck rudder.
 
-        Does not change the plant: with ``stuck_at_current`` the angle is the latched one (or,
+        Does not change the plant: a rudder stuck at its current angle is at the latched one (or,
         before :meth:`latch` has run, the angle applied over the last step).
         """
-        hold, angle = self.rudder_hold(rudder_stuck, stuck_angle, stuck_at_current)
-        return self.actuator_chain(Theta_cmd, *effectiveness, hold, angle)
+        hold, angle = self.rudder_hold(fault)
+        return self.actuator_chain(Theta_cmd, *fault.effectiveness, hold, angle)
 
-    def latch(self, stuck_at_current: bool) -> None:
-        """Stuck-at-current fault: freeze the rudder at its present angle on the rising edge, release when cleared."""
-        if stuck_at_current and self.rudder_latched is None:
-            self.rudder_latched = float(self.rudder_applied)
-        elif not stuck_at_current:
-            self.rudder_latched = None
+    def latch(self, fault: FaultState) -> None:
+        """Stuck at its current angle: freeze the rudder at its present angle on the fault's rising edge,
+        release it when the fault is cleared (:meth:`FaultState.latch`)."""
+        self.rudder_latched = fault.latch(self.rudder_latched, self.rudder_applied)
 
     def current_now(self) -> tuple[float, float]:
         """(V_c, beta_c) held over the coming step [m/s, rad]."""
@@ -305,20 +299,20 @@ class AUVPlantModel:
         self._accept(t, h, new_state, Theta_applied[3])
         self._current_advance(h)
 
-    def advance(self, t: float, h: float, Theta_cmd, d_held, rudder_stuck: bool = False, stuck_angle: float = 0.0,
-                effectiveness=(1.0, 1.0), stuck_at_current: bool = False) -> np.ndarray:
+    def advance(self, t: float, h: float, Theta_cmd, d_held, fault: FaultState = HEALTHY) -> np.ndarray:
         """One step as the plant FMU takes it: :meth:`latch`, :meth:`applied_actuators`, :meth:`step`.
 
-        Returns the applied Theta. With CasADi the actuator chain, the integration and tau at the
-        end run as one compiled call; the numbers are those of the three methods in turn.
+        ``fault``: the fault inputs over the step. Returns the applied Theta. With CasADi the actuator
+        chain, the integration and tau at the end run as one compiled call; the numbers are those of
+        the three methods in turn.
         """
-        self.latch(stuck_at_current)
+        self.latch(fault)
         if not self._compiled_functions():
-            Theta = self.applied_actuators(Theta_cmd, rudder_stuck, stuck_angle, effectiveness, stuck_at_current)
+            Theta = self.applied_actuators(Theta_cmd, fault)
             self.step(t, h, Theta, d_held)
             return Theta
-        hold, angle = self.rudder_hold(rudder_stuck, stuck_angle, stuck_at_current)
-        e1, e2 = effectiveness
+        hold, angle = self.rudder_hold(fault)
+        e1, e2 = fault.effectiveness
         if not (0.0 <= e1 <= 1.0 and 0.0 <= e2 <= 1.0):
             model.effectiveness_vector(e1, e2)  # raises the model's ValueError
         rk4 = self._rk4_chain

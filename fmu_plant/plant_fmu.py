@@ -2,11 +2,9 @@
 
 Ports (a public contract; SI units, radians):
     inputs      T1, T2, T3 [N], delta_R_cmd [rad]; d_X, d_Y [N], d_N [N.m] (held over the step);
-                rudder_stuck (Boolean), rudder_stuck_angle [rad];
-                rudder_stuck_at_current (Boolean): the rudder freezes at the angle it has when this
-                becomes true (latched, saved in the FMU state; rudder_stuck takes precedence);
-                T1_effectiveness, T2_effectiveness [1] in [0, 1], default 1: applied thrust =
-                effectiveness * saturated command (0 = dead thruster)
+                the fault inputs of fmu_common.faults.FAULT_INPUTS: the rudder stuck at an angle or at
+                the angle it has when the fault starts (latched, saved in the FMU state), the
+                thrusters' effectiveness in [0, 1] (applied thrust = effectiveness * saturated command)
     parameters  x0, y0, psi0, u0, v0, r0; dist_{X,Y,N}_{amp,omega,phase}; every AUVParameters field;
                 current_speed [m/s], current_direction [rad], current_speed_std [m/s],
                 current_time_constant [s] (ocean current, fmu_plant.current); seed (Integer);
@@ -27,9 +25,11 @@ except ImportError as exc:  # named so the host's log says what to install
     raise ImportError("AUVPlant.fmu needs the Python package 'numpy' in the host's Python") from exc
 
 
+
 from pythonfmu import DefaultExperiment
 
 from auv_model.parameters import AUVParameters
+from fmu_common.faults import FaultState, checked_inputs, declare_fault_inputs
 from fmu_common.slave import InputError, SafeSlave
 from fmu_plant.current import CurrentSpeed
 from fmu_plant.plant import AUVPlantModel, SinusoidalDisturbance
@@ -55,25 +55,13 @@ class AUVPlant(SafeSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        p = AUVParameters()
         self.declare("T1", "input", 0.0, "auxiliary lateral thruster #1 command", "N", required=True)
         self.declare("T2", "input", 0.0, "auxiliary lateral thruster #2 command", "N", required=True)
         self.declare("T3", "input", 0.0, "main thruster command", "N", required=True)
         self.declare("delta_R_cmd", "input", 0.0, "vertical rudder angle command", "rad", required=True)
         for ch, unit, text in _CHANNELS:
             self.declare(f"d_{ch}", "input", 0.0, f"external disturbance, {text}, held over the step", unit)
-        self.declare("rudder_stuck", "input", False, "rudder-stuck fault active (eq. 6)")
-        self.declare("rudder_stuck_angle", "input", 0.0, "angle alpha the rudder is stuck at (eq. 6), within the "
-                     "plant's rudder range [delta_R_min, delta_R_max]", "rad", min=p.delta_R_min, max=p.delta_R_max,
-                     min_parameter="delta_R_min", max_parameter="delta_R_max")
-        self.declare("rudder_stuck_at_current", "input", False,
-                     "rudder-stuck fault at the angle the rudder has when this becomes true")
-        self.declare("T1_effectiveness", "input", 1.0,
-                     "effectiveness of thruster T1: applied T1 = effectiveness * saturated command (0 = dead)",
-                     "1", min=0.0, max=1.0)
-        self.declare("T2_effectiveness", "input", 1.0,
-                     "effectiveness of thruster T2: applied T2 = effectiveness * saturated command (0 = dead)",
-                     "1", min=0.0, max=1.0)
+        declare_fault_inputs(self)
         self.declare_settings(PlantSettings, skip=SEA_SETTINGS)
         for row in AUVParameters.describe():
             self.declare(row["name"], "parameter", float(row["value"]),
@@ -110,21 +98,17 @@ class AUVPlant(SafeSlave):
         self._plant = AUVPlantModel(params=params, state=state0, disturbance=disturbance, current=current,
                                     current_speed=CurrentSpeed(current, rngs[0]) if current.speed_std > 0 else None)
         self._sensors = Sensors(sensor_settings, rngs[1:])
-        for name in ("T1_effectiveness", "T2_effectiveness"):
+        for name in checked_inputs():
             self.check_range(name)
-        self._publish(self._plant.applied_actuators(self._Theta_cmd(), False, 0.0, self._effectiveness()), 0.0)
+        fault = FaultState.belief(False, 0.0, FaultState.read(self).effectiveness)  # no rudder fault yet
+        self._publish(self._plant.applied_actuators(self._Theta_cmd(), fault), 0.0)
 
     def on_step(self, t, h):
-        if self.rudder_stuck:
-            self.check_range("rudder_stuck_angle")
-        for name in ("T1_effectiveness", "T2_effectiveness"):
+        fault = FaultState.read(self)
+        for name in checked_inputs(fault):
             self.check_range(name)
-        Theta = self._plant.advance(t, h, self._Theta_cmd(), (self.d_X, self.d_Y, self.d_N), bool(self.rudder_stuck),
-                                    self.rudder_stuck_angle, self._effectiveness(), bool(self.rudder_stuck_at_current))
+        Theta = self._plant.advance(t, h, self._Theta_cmd(), (self.d_X, self.d_Y, self.d_N), fault)
         self._publish(Theta, t + h)
-
-    def _effectiveness(self):
-        return float(self.T1_effectiveness), float(self.T2_effectiveness)
 
     def _Theta_cmd(self):
         return np.array([self.T1, self.T2, self.T3, self.delta_R_cmd], dtype=float)

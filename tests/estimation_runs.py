@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 
 from auv_model import TABLE1
-from cosim.studies.closed_loop import ActuatorFault, run
+from cosim.config.fault import Fault
+from cosim.studies.closed_loop import run
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.supervisor import Supervisor
 from auv_model.disturbance import EQ38, EQ40, SinusoidalDisturbance
@@ -43,7 +44,7 @@ def case1_run(stuck: bool = True, T2_effectiveness: float = 1.0, bias=(0.0, 0.0,
               stop: float = 10.0, fault_info: str = "detect") -> pd.DataFrame:
     """Case 1 (psi_ref = 0, eq. 38, Tm = 50 N, N = 10, the paper's law) plus a constant bias; the fault (rudder stuck at
     15 deg and/or T2 at the given effectiveness) from 1.5 s, or from 0 s without the stuck rudder."""
-    fault = ActuatorFault(STUCK_AT if stuck else 0.0, alpha=ALPHA if stuck else None,
+    fault = Fault(time=STUCK_AT if stuck else 0.0, rudder_stuck_angle=ALPHA if stuck else None,
                           T2_effectiveness=T2_effectiveness)
     sup = Supervisor(TubeMPC(MPCSettings(horizon=10, Tm=T_M, disturbance_estimation=False)), fault_info, True)
     return run(sup, AUVPlantModel(disturbance=BiasedDisturbance(EQ38, bias)), stop, T_M, lambda s: 0.0, fault)

@@ -11,7 +11,8 @@ from cosim.hosting.instance import FmuError, FmuInstance
 from fmu_controller.bftc import BacksteppingFTC, BFTCGains, allocate, region_gradient
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.guidance import HeadingSwitchGuidance
-from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, FaultInfo, Measurement
+from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, Measurement
+from fmu_common.faults import FaultState
 from auv_model.disturbance import EQ38, EQ40
 from fmu_plant.plant import AUVPlantModel
 from tests.isolated import run_isolated
@@ -26,7 +27,7 @@ def closed_loop(stop, Tm=50.0, disturbance=EQ38, t_fault=None, alpha=0.0, knowle
     """Law + plant model at 0.01 s; the command computed from the measurement at t_k is applied over
     [t_{k+1}, t_{k+2}] (one sample of delay, as in Jacobi co-simulation).
 
-    knowledge: "oracle" (FaultInfo from the fault schedule), "detect" (RudderStuckDetector, wired
+    knowledge: "oracle" (FaultState from the fault schedule), "detect" (RudderStuckDetector, wired
     as in ControllerSlave._sample) or "none" (the law is never told).
     """
     plant = AUVPlantModel(disturbance=disturbance)
@@ -41,15 +42,15 @@ def closed_loop(stop, Tm=50.0, disturbance=EQ38, t_fault=None, alpha=0.0, knowle
         stuck = t_fault is not None and t >= t_fault - 1e-12
         detected = detector.update(t, delta_meas)
         if knowledge == "oracle":
-            fault = FaultInfo(stuck, alpha if stuck else 0.0)
+            fault = FaultState(stuck, alpha if stuck else 0.0)
         elif knowledge == "detect":
-            fault = FaultInfo(detected, detector.alpha_est if detected else 0.0)
+            fault = FaultState(detected, detector.alpha_est if detected else 0.0)
         else:
-            fault = FaultInfo()
+            fault = FaultState()
         ref = psi_ref(t, plant.state)
         cmd = law.step(Measurement(t, *plant.state, delta_meas), ref, fault)
         detector.published(cmd.delta_R_cmd)
-        applied = plant.applied_actuators(on_its_way, stuck, alpha)
+        applied = plant.applied_actuators(on_its_way, FaultState(stuck, alpha))
         plant.step(t, H, applied, np.zeros(3))
         delta_meas = applied[3]
         on_its_way = np.array([cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd])
@@ -106,7 +107,7 @@ def test_region_function_has_a_continuous_gradient_that_vanishes_inside_the_regi
 
 @pytest.mark.parametrize("u", [0.0, 1.0, 2.7])
 def test_feasible_demand_is_allocated_exactly_to_thrusters_and_rudder(u):
-    Theta, Y, N = allocate(u, 3.0, -8.0, FaultInfo(), 50.0)
+    Theta, Y, N = allocate(u, 3.0, -8.0, FaultState(), 50.0)
     tau = model.tau_from_Theta(u, Theta)
     assert tau[1] == pytest.approx(3.0, abs=1e-3) and tau[2] == pytest.approx(-8.0, abs=1e-3)
     assert (Y, N) == pytest.approx((tau[1], tau[2]))
@@ -119,7 +120,7 @@ def test_feasible_demand_is_allocated_exactly_to_thrusters_and_rudder(u):
 
 def test_stuck_rudder_force_is_subtracted_and_only_the_thrusters_are_allocated():
     u, alpha = 2.5, 15 * DEG
-    Theta, Y, N = allocate(u, 0.0, 0.0, FaultInfo(True, alpha), 50.0)
+    Theta, Y, N = allocate(u, 0.0, 0.0, FaultState(True, alpha), 50.0)
     assert Theta[3] == alpha and Theta[2] == 50.0
     tau = model.tau_from_Theta(u, Theta)          # the stuck rudder's force is part of tau
     assert tau[1] == pytest.approx(0.0, abs=1e-3) and tau[2] == pytest.approx(0.0, abs=1e-3)
@@ -130,12 +131,12 @@ def test_stuck_rudder_force_is_subtracted_and_only_the_thrusters_are_allocated()
 
 def test_infeasible_moment_demand_saturates_every_actuator_towards_the_largest_moment():
     u = 2.7
-    Theta, Y, N = allocate(u, 0.0, 500.0, FaultInfo(), 50.0)
+    Theta, Y, N = allocate(u, 0.0, 500.0, FaultState(), 50.0)
     assert Theta[0] == TABLE1.T12_max and Theta[1] == TABLE1.T12_min
     assert Theta[3] == TABLE1.delta_R_min          # N_uud < 0: negative rudder gives positive moment
     largest = TABLE1.L1 * 50 + TABLE1.L2 * 50 - TABLE1.N_uud * u ** 2 * math.pi / 6
     assert N == pytest.approx(largest)
-    Theta, Y, N = allocate(u, 0.0, -500.0, FaultInfo(True, -10 * DEG), 50.0)
+    Theta, Y, N = allocate(u, 0.0, -500.0, FaultState(True, -10 * DEG), 50.0)
     assert N == pytest.approx(-(TABLE1.L1 + TABLE1.L2) * 50 + TABLE1.N_uud * u ** 2 * -10 * DEG)
 
 
@@ -150,11 +151,11 @@ def test_internal_state_round_trips_through_json():
     law = BacksteppingFTC()
     meas = Measurement(0.0, 0.0, 0.0, 0.05, 1.5, 0.01, 0.02, 0.0)
     for _ in range(20):
-        law.step(meas, 0.0, FaultInfo())
+        law.step(meas, 0.0, FaultState())
     saved = json.loads(json.dumps(law.to_dict()))
-    first = [law.step(meas, -0.3, FaultInfo(True, 0.2)) for _ in range(5)]
+    first = [law.step(meas, -0.3, FaultState(True, 0.2)) for _ in range(5)]
     law.load(saved)
-    assert [law.step(meas, -0.3, FaultInfo(True, 0.2)) for _ in range(5)] == first
+    assert [law.step(meas, -0.3, FaultState(True, 0.2)) for _ in range(5)] == first
 
 
 # ------------------------------------------------------------------ closed loop, case 1 (eq. 38, Tm = 50 N)

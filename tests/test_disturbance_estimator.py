@@ -7,7 +7,7 @@ import pytest
 from auv_model import TABLE1, model
 from fmu_controller.estimation.disturbance import DisturbanceEstimator, DisturbanceEstimatorSettings
 from fmu_controller.mpc.trim import steady_state_target
-from fmu_controller.signals import FaultInfo
+from fmu_common.faults import FaultState
 from tests.estimation_runs import ALPHA, T_M, case1_run, replay, scaled_params
 
 BIAS = (0.0, 1.0, 3.0)          # constant unknown sway force [N] and yaw moment [N m] on top of eq. (38)
@@ -71,7 +71,7 @@ def test_model_30pct_off_the_target_from_the_estimate_balances_the_true_plant():
     _, d, _ = _estimates(df, p)
     d_late = d[-300:].mean(axis=0)
     u = float(df["u"].iloc[-300:].mean())
-    fault = FaultInfo(True, ALPHA)
+    fault = FaultState(True, ALPHA)
 
     def true_lateral_residual(d_hat):
         tgt = steady_state_target(d_hat, u, T_M, fault, p)
@@ -139,13 +139,13 @@ def _lateral_balance(tgt, d_hat, fault, u=U, p=TABLE1):
 TARGET_CASES = [
     # id, fault, d_hat, exists, sway drifts by more than 0.01 m/s (the least-effort member of the family
     # lets v drift a little wherever that saves effort: q_v v^2 against the split weights)
-    ("healthy", FaultInfo(), (0.0, 1.0, 3.0), True, False),
-    ("rudder-stuck-both-thrusters", FaultInfo(True, ALPHA), (0.0, 1.0, 3.0), True, False),
-    ("rudder-stuck-T2-half", FaultInfo(True, ALPHA, 1.0, 0.5), (0.0, 1.0, 3.0), True, False),
-    ("rudder-stuck-T2-only", FaultInfo(True, ALPHA, 0.0, 1.0), (0.0, 1.0, 3.0), True, True),
+    ("healthy", FaultState(), (0.0, 1.0, 3.0), True, False),
+    ("rudder-stuck-both-thrusters", FaultState(True, ALPHA), (0.0, 1.0, 3.0), True, False),
+    ("rudder-stuck-T2-half", FaultState.belief(True, ALPHA, (1.0, 0.5)), (0.0, 1.0, 3.0), True, False),
+    ("rudder-stuck-T2-only", FaultState.belief(True, ALPHA, (0.0, 1.0)), (0.0, 1.0, 3.0), True, True),
     # T2 and the rudder push nearly along the same [F_Y, N] direction (-0.67 vs -0.64 N m per N),
     # so holding v = 0 with them alone needs more than their limits: the sway drifts
-    ("T1-dead-rudder-free", FaultInfo(False, 0.0, 0.0, 1.0), (0.0, 1.0, 3.0), True, True),
+    ("T1-dead-rudder-free", FaultState.belief(False, 0.0, (0.0, 1.0)), (0.0, 1.0, 3.0), True, True),
 ]
 
 
@@ -165,9 +165,9 @@ def test_target_holds_the_heading_within_the_limits(fault, d_hat, exists, drifts
 
 def test_lone_T2_against_the_stuck_rudder_needs_18N_and_lone_T1_cannot():
     """docs/ftmpc.md: at 2.72 m/s against +15 deg a lone T2 needs 18 N, a lone T1 51 N of its 50 N."""
-    t2 = steady_state_target(np.zeros(3), U, T_M, FaultInfo(True, ALPHA, 0.0, 1.0))
+    t2 = steady_state_target(np.zeros(3), U, T_M, FaultState.belief(True, ALPHA, (0.0, 1.0)))
     assert t2.exists and abs(t2.Theta[1]) == pytest.approx(18.06, abs=0.05)
-    t1 = steady_state_target(np.zeros(3), U, T_M, FaultInfo(True, ALPHA, 1.0, 0.0))
+    t1 = steady_state_target(np.zeros(3), U, T_M, FaultState.belief(True, ALPHA, (1.0, 0.0)))
     assert not t1.exists
     assert "T1 at the limit" in t1.reason and "yaw moment" in t1.reason
     assert t1.Theta[0] == pytest.approx(50.0)
@@ -177,7 +177,7 @@ def test_lone_T2_against_the_stuck_rudder_needs_18N_and_lone_T1_cannot():
 def test_target_lets_the_sway_drift_where_holding_v_0_is_beyond_the_limits():
     """Both thrusters, rudder stuck at 0, d_hat = (0, 90 N, 30 N m): v = 0 needs T1 + T2 = -90 and
     0.67 (T1 - T2) = -30, i.e. T1 = -67.4 N (beyond 50 N); with the sway free the heading holds."""
-    d_hat, fault = (0.0, 90.0, 30.0), FaultInfo(True, 0.0)
+    d_hat, fault = (0.0, 90.0, 30.0), FaultState(True, 0.0)
     T1_v0 = 0.5 * (-90.0 - 30.0 / TABLE1.L1)
     assert abs(T1_v0) > 50.0
     tgt = steady_state_target(d_hat, U, T_M, fault)
@@ -186,5 +186,5 @@ def test_target_lets_the_sway_drift_where_holding_v_0_is_beyond_the_limits():
 
 
 def test_no_actuator_left_is_no_trim_with_a_reason():
-    tgt = steady_state_target((0.0, 1.0, 3.0), U, T_M, FaultInfo(True, ALPHA, 0.0, 0.0))
+    tgt = steady_state_target((0.0, 1.0, 3.0), U, T_M, FaultState.belief(True, ALPHA, (0.0, 0.0)))
     assert not tgt.exists and "no usable actuator" in tgt.reason and tgt.usable == ()

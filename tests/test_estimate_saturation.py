@@ -14,12 +14,14 @@ at 12 s, constant biases on top of eq. (38):
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 
 from auv_model.parameters import TABLE1
-from cosim.studies.closed_loop import ActuatorFault, heading_error_deg, run
+from cosim.config.fault import Fault
+from cosim.studies.closed_loop import heading_error_deg, run
 from fmu_controller.estimation.effectiveness import EffectivenessEstimatorSettings
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.supervisor import Supervisor
@@ -41,10 +43,10 @@ class T2LostLater(AUVPlantModel):
         self.t = t + h
         return super().step(t, h, Theta, d)
 
-    def applied_actuators(self, command, stuck, alpha, eff, at_current):
+    def applied_actuators(self, command, fault):
         if self.t >= self.t2 - 1e-9:
-            eff = (eff[0], self.e2)
-        return super().applied_actuators(command, stuck, alpha, eff, at_current)
+            fault = replace(fault, T2_effectiveness=self.e2)
+        return super().applied_actuators(command, fault)
 
 
 @lru_cache(maxsize=None)
@@ -63,7 +65,7 @@ def weakened_run(bias_N: float, e2: float):
     def psi_ref(_state):
         return 0.0 if next(steps) * H < TURN_AT - 1e-9 else math.radians(-20.0)
     df = run(sup, T2LostLater(HALVED_AT, e2, disturbance=BiasedDisturbance(EQ38, (0.0, 1.0, bias_N))), STOP, 50.0,
-             psi_ref, ActuatorFault(1.5, alpha=math.radians(30.0)))
+             psi_ref, Fault(time=1.5, rudder_stuck_angle=math.radians(30.0)))
     return df, np.array(history)
 
 

@@ -5,16 +5,17 @@ import numpy as np
 import pytest
 
 from auv_model import TABLE1, model
-from cosim.config.fault import FaultTimeline, faults_in_events
+from cosim.config.fault import Fault, FaultTimeline, faults_in_events
 from cosim.config.case import load_case
 from cosim.config.scenario import parse_scenario
 from cosim.engine.loop import run_system
 from cosim.hosting.instance import FmuError, FmuInstance
 from cosim.hosting.variables import coerce_value, describe
 from cosim.studies import metrics
-from cosim.studies.closed_loop import ActuatorFault, heading_error_deg, run
+from cosim.studies.closed_loop import heading_error_deg, run
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
-from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, FaultInfo, Measurement
+from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, Measurement
+from fmu_common.faults import FaultState
 from fmu_controller.supervisor import Supervisor
 from auv_model.disturbance import EQ38, EQ40
 from fmu_plant.plant import AUVPlantModel
@@ -118,7 +119,7 @@ def _loop(fault, tolerant=True, info="oracle", stop=6.0, T_m=50.0, horizon=10, d
 def test_ftmpc_turns_90_deg_with_a_dead_T1_and_a_healthy_rudder():
     # case 2's turn (eq. 39) flown from x = 45 m at the steady speed; T1 dies at 0.5 s, before the turn
     ref = lambda s: 0.0 if s[0] <= 55 else -math.pi / 2
-    df, law = _loop(ActuatorFault(0.5, T1_effectiveness=0.0), stop=9.0, T_m=70.0, horizon=20, dist=EQ40,
+    df, law = _loop(Fault(time=0.5, T1_effectiveness=0.0), stop=9.0, T_m=70.0, horizon=20, dist=EQ40,
                     psi_ref=ref, x0=45.0)
     t, e = df["time"].to_numpy(), np.abs(heading_error_deg(df))
     assert df["psi_ref"].iloc[-1] == -math.pi / 2 and df["psi_ref"].iloc[0] == 0.0    # the turn happened
@@ -130,7 +131,7 @@ def test_ftmpc_turns_90_deg_with_a_dead_T1_and_a_healthy_rudder():
 
 
 def test_ftmpc_holds_heading_with_a_dead_T1_and_the_rudder_stuck():
-    fault = ActuatorFault(1.5, alpha=math.radians(15), T1_effectiveness=0.0)
+    fault = Fault(time=1.5, rudder_stuck_angle=math.radians(15), T1_effectiveness=0.0)
     ft, _ = _loop(fault, stop=5.0)
     mpc, _ = _loop(fault, tolerant=False, stop=5.0)
     after = ft["time"].to_numpy() >= 3.0
@@ -140,15 +141,15 @@ def test_ftmpc_holds_heading_with_a_dead_T1_and_the_rudder_stuck():
     # in steady state N = -L2 T2 + N_uud u^2 alpha - (m22 - m11) u v = 0 (eqs. 3, 8, 9)
     u, v = ft["u"].to_numpy()[after], ft["v"].to_numpy()[after]
     m11, m22 = TABLE1.m - TABLE1.X_udot, TABLE1.m - TABLE1.Y_vdot
-    N = -TABLE1.L2 * ft["T2_applied"].to_numpy()[after] + TABLE1.N_uud * u ** 2 * fault.alpha - (m22 - m11) * u * v
-    assert abs(np.mean(N)) < 0.05 * abs(np.mean(TABLE1.N_uud * u ** 2 * fault.alpha))
+    N = -TABLE1.L2 * ft["T2_applied"].to_numpy()[after] + TABLE1.N_uud * u ** 2 * fault.rudder_stuck_angle - (m22 - m11) * u * v
+    assert abs(np.mean(N)) < 0.05 * abs(np.mean(TABLE1.N_uud * u ** 2 * fault.rudder_stuck_angle))
     assert (ft["status"] == 0).all()
 
 
 def test_a_lone_T1_against_a_rudder_stuck_at_25_deg_is_reported_not_controllable():
     # at the steady 2.72 m/s a lone T1 would need 80 N to hold a heading (its side force's sway
     # turns a third of its moment back through C(nu)): status 2 from the fault on, not a silent drift
-    fault = ActuatorFault(0.5, alpha=math.radians(25), T2_effectiveness=0.0)
+    fault = Fault(time=0.5, rudder_stuck_angle=math.radians(25), T2_effectiveness=0.0)
     df, _ = _loop(fault, stop=1.5, x0=1.0)
     t = df["time"].to_numpy()
     assert (df["status"][t < 0.5] == 0).all()
@@ -156,18 +157,18 @@ def test_a_lone_T1_against_a_rudder_stuck_at_25_deg_is_reported_not_controllable
 
 
 def test_nothing_left_reports_status_2_and_commands_nothing():
-    fault = ActuatorFault(1.0, alpha=math.radians(15), T1_effectiveness=0.0, T2_effectiveness=0.0)
+    fault = Fault(time=1.0, rudder_stuck_angle=math.radians(15), T1_effectiveness=0.0, T2_effectiveness=0.0)
     df, law = _loop(fault, stop=2.0)
     t = df["time"].to_numpy()
     assert (df["status"][t >= 1.0] == STATUS_NOT_CONTROLLABLE).all() and (df["status"][t < 1.0] == 0).all()
     assert (df["T1"][t >= 1.0] == 0).all() and (df["T2"][t >= 1.0] == 0).all()
-    assert (df["delta_R_cmd"][t >= 1.0] == fault.alpha).all()
+    assert (df["delta_R_cmd"][t >= 1.0] == fault.rudder_stuck_angle).all()
     assert law.modes["none"].tube is None
 
 
 def test_known_weak_thruster_scales_its_B_tau_column():
     law = TubeMPC(MPCSettings(horizon=10, Tm=50.0))
-    inputs, eff = law.select(FaultInfo(T1_effectiveness=0.5))
+    inputs, eff = law.select(FaultState(T1_effectiveness=0.5))
     assert inputs == (0, 1, 3) and eff == (0.5, 1.0, 1.0)
     mode = law.mode(inputs, eff)
     healthy = law.modes["healthy"]
@@ -179,18 +180,18 @@ def test_known_weak_thruster_scales_its_B_tau_column():
     K = -np.linalg.solve(B.T @ mode.tube.P @ B + R, B.T @ mode.tube.P @ lin.A)
     np.testing.assert_allclose(mode.tube.K, K, rtol=1e-8)
     assert abs(mode.tube.K[0, 0]) > abs(healthy.tube.K[0, 0])
-    assert law.select(FaultInfo(True, 0.1, 0.0, 1.0)) == ((1,), (1.0,))           # dead T1, stuck rudder
-    assert law.select(FaultInfo(True, 0.1, 0.0, 0.0)) == ((), ())                  # nothing left
+    assert law.select(FaultState.belief(True, 0.1, (0.0, 1.0))) == ((1,), (1.0,))           # dead T1, stuck rudder
+    assert law.select(FaultState.belief(True, 0.1, (0.0, 0.0))) == ((), ())                  # nothing left
 
 
 def test_oracle_stuck_at_current_latches_the_measured_angle():
     sup = Supervisor(TubeMPC(MPCSettings(horizon=10)), "oracle", True)
     meas = Measurement(0.0, 0, 0, 0.0, 2.5, 0.0, 0.0, 0.123)
-    _, known = sup.sample(meas, 0.0, FaultInfo(rudder_stuck_at_current=True))
-    assert known.rudder_stuck and known.alpha == 0.123
+    _, known = sup.sample(meas, 0.0, FaultState(rudder_stuck_at_current=True))
+    assert known.rudder_stuck and known.rudder_stuck_angle == 0.123
     later = Measurement(0.01, 0, 0, 0.0, 2.5, 0.0, 0.0, 0.2)
-    _, known = sup.sample(later, 0.0, FaultInfo(rudder_stuck_at_current=True))
-    assert known.alpha == 0.123                                      # latched, not re-read
+    _, known = sup.sample(later, 0.0, FaultState(rudder_stuck_at_current=True))
+    assert known.rudder_stuck_angle == 0.123                                      # latched, not re-read
 
 
 # ---------------------------------------------------------------- through the FMUs and the master

@@ -6,15 +6,17 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from auv_model import TABLE1, model
-from cosim.studies.closed_loop import StuckRudder, heading_error_deg, run
+from cosim.config.fault import Fault
+from cosim.studies.closed_loop import heading_error_deg, run
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.mpc.lateral import HEALTHY_INPUTS
-from fmu_controller.signals import STATUS_FALLBACK, FaultInfo, Measurement
+from fmu_controller.signals import STATUS_FALLBACK, Measurement
+from fmu_common.faults import FaultState
 from fmu_controller.supervisor import Supervisor
 from auv_model.disturbance import EQ38, EQ40
 from fmu_plant.plant import AUVPlantModel
 
-CASE1_FAULT = StuckRudder(1.5, math.radians(15))
+CASE1_FAULT = Fault(time=1.5, rudder_stuck_angle=math.radians(15))
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +102,7 @@ def test_ftmpc_recovers_where_conventional_mpc_does_not(fault_info):
     # the stuck rudder's moment is carried by the thrusters: N_f = -N_c (eqs. 8, 9)
     u = ft["u"].to_numpy()[after]
     N_f = TABLE1.L1 * ft["T1"].to_numpy()[after] - TABLE1.L2 * ft["T2"].to_numpy()[after]
-    N_c = TABLE1.N_uud * u ** 2 * CASE1_FAULT.alpha
+    N_c = TABLE1.N_uud * u ** 2 * CASE1_FAULT.rudder_stuck_angle
     assert abs(np.mean(N_f + N_c)) < 0.1 * abs(np.mean(N_c))
 
 
@@ -110,7 +112,7 @@ def test_detection_delay_is_bounded_and_alpha_estimated():
     assert not detected.empty
     delay = detected["time"].iloc[0] - CASE1_FAULT.time
     assert 0 <= delay <= 0.05   # persistence 3 samples + the one-sample loop delay
-    assert detected["fault_angle_est"].iloc[-1] == pytest.approx(CASE1_FAULT.alpha, abs=1e-12)
+    assert detected["fault_angle_est"].iloc[-1] == pytest.approx(CASE1_FAULT.rudder_stuck_angle, abs=1e-12)
 
 
 @pytest.mark.parametrize("case", ["case1", "case2"])
@@ -129,7 +131,7 @@ def test_solver_failure_falls_back_and_stays_finite():
     law = TubeMPC(MPCSettings(horizon=10, max_iter=1))
     meas = Measurement(0.0, 0, 0, 0.3, 2.5, 0.1, 0.05, 0.0)
     for _ in range(3):
-        cmd = law.step(meas, 0.0, FaultInfo())
+        cmd = law.step(meas, 0.0, FaultState())
         assert cmd.status == STATUS_FALLBACK
         assert all(math.isfinite(v) for v in (cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd, cmd.cost))
         assert -50 <= cmd.T1 <= 50 and -50 <= cmd.T2 <= 50
@@ -150,7 +152,7 @@ def test_bad_settings_are_refused():
 
 
 @pytest.mark.parametrize("horizon, moves", [(10, 10), (30, 10), (25, 10), (7, 3), (1, 10)])
-@pytest.mark.parametrize("fault", [FaultInfo(), FaultInfo(True, math.radians(15))])
+@pytest.mark.parametrize("fault", [FaultState(), FaultState(True, math.radians(15))])
 def test_condensed_qp_is_the_rolled_out_tube_mpc_cost(horizon, moves, fault):
     """The QP's H, g, constant, terminal rows and the ancillary law (built once per linearisation and
     evaluated per sample) equal eqs. (17), (24)-(27) rolled out step by step for any decision vector."""
@@ -162,7 +164,7 @@ def test_condensed_qp_is_the_rolled_out_tube_mpc_cost(horizon, moves, fault):
     A, B = k.A.reshape(3, 3, order="F"), k.B.reshape(3, m, order="F")
     H, A_g = k.H.reshape(n_w, n_w, order="F"), k.A_g.reshape(6, n_w, order="F")
     z_pred, c, J_const = k.aux[0:3], k.aux[3:6], k.aux[6]
-    Theta_way = np.array([0.0, 0.0, 50.0, fault.alpha])   # the first sample: T3 = Tm and the rudder on its way
+    Theta_way = np.array([0.0, 0.0, 50.0, fault.rudder_stuck_angle])   # the first sample: T3 = Tm and the rudder on its way
     np.testing.assert_allclose(z_pred, np.array(law.lateral.F([0.2, 0.05, -0.02], Theta_way, 2.6)).ravel(), atol=1e-15)
     Bt = law._force_map(2.6, mode.inputs)
     R_stage = Bt.T @ law.R_tau @ Bt + mode.R_Theta
@@ -237,9 +239,9 @@ def test_rudder_first_uses_the_thrusters_where_the_rudder_has_no_authority():
     T1, T2, and their share falls as the AUV gathers speed. (A larger error saturates the weak rudder
     at any speed and brings the thrusters in too: the same QP, as much as the error is worth.)"""
     law = TubeMPC(MPCSettings(horizon=10, Tm=50.0, actuators="rudder_first"))
-    at_rest = law.step(Measurement(0.0, 0, 0, math.radians(0.2), 0.0, 0, 0, 0), 0.0, FaultInfo())
+    at_rest = law.step(Measurement(0.0, 0, 0, math.radians(0.2), 0.0, 0, 0, 0), 0.0, FaultState())
     law = TubeMPC(MPCSettings(horizon=10, Tm=50.0, actuators="rudder_first"))
-    cruising = law.step(Measurement(0.0, 0, 0, math.radians(0.2), law.u_op, 0, 0, 0), 0.0, FaultInfo())
+    cruising = law.step(Measurement(0.0, 0, 0, math.radians(0.2), law.u_op, 0, 0, 0), 0.0, FaultState())
     moment = lambda c: abs(c.T1 - c.T2)                       # noqa: E731 - differential thrust
     assert moment(at_rest) > 1.0
     assert moment(cruising) < 0.1 * moment(at_rest) and abs(cruising.delta_R_cmd) > abs(at_rest.delta_R_cmd)

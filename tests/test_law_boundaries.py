@@ -13,7 +13,8 @@ from auv_model import TABLE1, model
 from fmu_controller.bftc import BacksteppingFTC, BFTCGains
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.guidance import HeadingSwitchGuidance, LOSGuidance
-from fmu_controller.signals import Command, FaultInfo, Measurement
+from fmu_controller.signals import Command, Measurement
+from fmu_common.faults import FaultState
 from fmu_controller.supervisor import Supervisor
 
 DEG = math.pi / 180
@@ -25,7 +26,7 @@ def _bftc_step(D_hat: float, r: float, u: float = 1.5, psi: float = 0.0, psi_ref
     measurement), chi = theta_hat = 0; returns (law, command's yaw moment by the model's B_tau)."""
     law = BacksteppingFTC(Tm=50.0, sample_time=0.01, d_bar_N=0.5, gains=BFTCGains(delay_compensation=False))
     law.D_hat = D_hat
-    cmd = law.step(Measurement(0.0, 0.0, 0.0, psi, u, 0.0, r, 0.0), psi_ref, FaultInfo())
+    cmd = law.step(Measurement(0.0, 0.0, 0.0, psi, u, 0.0, r, 0.0), psi_ref, FaultState())
     Theta = np.array([cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd])
     return law, float(model.tau_from_Theta(u, Theta, TABLE1)[2])
 
@@ -169,13 +170,13 @@ def test_bftc_reports_status_2_only_after_saturating_longer_than_sat_alarm_time_
     def statuses(n):
         out = []
         for _ in range(n):
-            out.append(law.step(far, 0.0, FaultInfo()).status)
+            out.append(law.step(far, 0.0, FaultState()).status)
             assert abs(law.last["delta"]) > law.g.sat_tol
         return out
 
     assert statuses(8) == [0] * 5 + [2] * 3
     law.chi = 0.0
-    law.step(on, 0.0, FaultInfo())
+    law.step(on, 0.0, FaultState())
     assert abs(law.last["delta"]) <= law.g.sat_tol
     assert statuses(6) == [0] * 5 + [2]
 
@@ -209,7 +210,7 @@ def test_the_supervisor_tells_the_law_each_thruster_under_its_own_name(fault_inf
     law = _RecordingLaw()
     sup = Supervisor(law, fault_info, True, thrusters=_Thrusters())
     meas = Measurement(0.0, 0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0)
-    sup.sample(meas, 0.0, FaultInfo(False, 0.0, 1.0, 0.5))
+    sup.sample(meas, 0.0, FaultState.belief(False, 0.0, (1.0, 0.5)))
     told = law.told[-1]
     assert (told.T1_effectiveness, told.T2_effectiveness) == (1.0, 0.5)
     assert sup.effectiveness_estimate == (1.0, 0.5)

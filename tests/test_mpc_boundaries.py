@@ -8,7 +8,7 @@ import pytest
 
 from fmu_controller.mpc.trim import DEAD_EFFECTIVENESS
 from fmu_controller.mpc.tube_mpc import EFFECTIVENESS_RESOLUTION, MPCSettings, TubeMPC
-from fmu_controller.signals import FaultInfo
+from fmu_common.faults import FaultState
 
 ALARM_TIME, T = 0.1, 0.01
 ALARM_SAMPLES = round(ALARM_TIME / T)          # samples at the limit that make "longer than sat_alarm_time"
@@ -41,11 +41,11 @@ def test_a_thruster_at_dead_effectiveness_is_kept_one_step_below_it_is_dropped(l
     at[k] = DEAD_EFFECTIVENESS
     below = [1.0, 1.0]
     below[k] = DEAD_EFFECTIVENESS - EFFECTIVENESS_RESOLUTION
-    inputs, eff = law.select(FaultInfo(False, 0.0, *at))
+    inputs, eff = law.select(FaultState.belief(False, 0.0, at))
     assert k in inputs and eff[inputs.index(k)] == pytest.approx(DEAD_EFFECTIVENESS)
-    inputs, _ = law.select(FaultInfo(False, 0.0, *below))
+    inputs, _ = law.select(FaultState.belief(False, 0.0, below))
     assert k not in inputs and 3 in inputs
-    inputs, _ = law.select(FaultInfo(True, 0.2, *below))          # rudder stuck: the other thruster alone
+    inputs, _ = law.select(FaultState.belief(True, 0.2, below))          # rudder stuck: the other thruster alone
     assert inputs == (1 - k,)
 
 

@@ -15,7 +15,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.studies.closed_loop import ActuatorFault, heading_error_deg, run
+from cosim.config.fault import Fault
+from cosim.studies.closed_loop import heading_error_deg, run
 from auv_model import model
 from cosim.studies import metrics
 from estimation_runs import EQ38, BiasedDisturbance, scaled_params
@@ -23,7 +24,8 @@ from fmu_controller.mpc import tube_mpc as ftmpc_mod
 from fmu_controller.mpc.trim import steady_state_target
 from fmu_controller.estimation.effectiveness import EffectivenessEstimator
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
-from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, FaultInfo
+from fmu_controller.signals import STATUS_NOT_CONTROLLABLE
+from fmu_common.faults import FaultState
 from fmu_controller.supervisor import Supervisor
 from fmu_plant.plant import AUVPlantModel
 
@@ -40,7 +42,7 @@ def closed(fault_info="oracle", T2=1.0, k=1.0, estimation=True, bias=BIAS, alpha
     law = TubeMPC(MPCSettings(horizon=10, Tm=T_M, actuators=actuators, disturbance_estimation=estimation),
                   scaled_params(k))
     sup = Supervisor(_AlphaOff(law, math.radians(alpha_error_deg)) if alpha_error_deg else law, fault_info, True)
-    fault = ActuatorFault(1.5, alpha=math.radians(alpha_deg) if stuck else None, T2_effectiveness=T2)
+    fault = Fault(time=1.5, rudder_stuck_angle=math.radians(alpha_deg) if stuck else None, T2_effectiveness=T2)
     df = run(sup, AUVPlantModel(disturbance=BiasedDisturbance(EQ38, bias)), stop, T_M, lambda s: 0.0, fault)
     return df, sup
 
@@ -69,7 +71,7 @@ class _AlphaOff:
 
     def step(self, meas, psi_ref, fault):
         if fault.rudder_stuck:
-            fault = FaultInfo(True, fault.alpha + self.error, *fault.effectiveness)
+            fault = FaultState.belief(True, fault.rudder_stuck_angle + self.error, fault.effectiveness)
         return self.law.step(meas, psi_ref, fault)
 
 
@@ -122,7 +124,7 @@ def test_tube_is_built_for_the_estimate_error():
 
 
 # ------------------------------------------------------------------ steady-state target
-def _law_with(fault: FaultInfo, d_hat=(0.0, 0.0, 0.0), u=2.718):
+def _law_with(fault: FaultState, d_hat=(0.0, 0.0, 0.0), u=2.718):
     law = TubeMPC(MPCSettings(horizon=10, Tm=T_M, disturbance_estimation=True))
     inputs, mode, law.last_mode, e4 = law._selection(fault)
     law.d_hat = np.asarray(d_hat, dtype=float)
@@ -131,7 +133,7 @@ def _law_with(fault: FaultInfo, d_hat=(0.0, 0.0, 0.0), u=2.718):
 
 def test_target_with_one_lateral_thruster_holds_the_heading_and_lets_the_sway_drift():
     """T1 dead, rudder stuck at +15 deg: the lone T2 trims at ~18 N with v != 0 (docs/estimation.md)."""
-    fault = FaultInfo(True, math.radians(15.0), 0.0, 1.0)
+    fault = FaultState.belief(True, math.radians(15.0), (0.0, 1.0))
     law, target = _law_with(fault)
     assert target.exists and target.y[0] == 0.0 and target.y[2] == 0.0
     assert abs(target.y[1]) > 1e-3                      # sway drifts
@@ -146,7 +148,7 @@ def test_no_trim_is_status_2():
 
 
 def test_target_is_recomputed_only_past_its_tolerance(monkeypatch):
-    fault = FaultInfo()
+    fault = FaultState()
     law, first = _law_with(fault, d_hat=(0.0, 0.0, 0.0))
     calls = []
 
@@ -253,7 +255,7 @@ def _samples(law, speeds):
     for k, u in enumerate(speeds):
         linearised.clear()
         key = law._target_key
-        law.step(Measurement(0.01 * k, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0), 0.0, FaultInfo())
+        law.step(Measurement(0.01 * k, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0), 0.0, FaultState())
         out.append((key is not None and law._target_key is not key, bool(linearised)))
     return out
 

@@ -195,6 +195,7 @@ def test_missing_numpy_fails_instantiation_naming_the_package(plant_fmu):
 
 def test_compiled_plant_step_equals_numpy_rk4_under_every_fault():
     """AUVPlantModel.advance (one compiled call) against latch / applied_actuators / numpy RK4 in turn."""
+    from fmu_common.faults import FaultState
     from fmu_plant.plant import AUVPlantModel
 
     dist = EQ38
@@ -204,11 +205,12 @@ def test_compiled_plant_step_equals_numpy_rk4_under_every_fault():
     for k in range(240):
         cmd = np.append(rng.uniform(-120.0, 220.0, 3), rng.uniform(-1.0, 1.0))  # often beyond the limits
         d_held = rng.normal(0.0, 1.0, 3)
-        faults = dict(rudder_stuck=(k // 40) % 3 == 1, stuck_angle=-0.3, stuck_at_current=(k // 60) % 2 == 1,
-                      effectiveness=(rng.uniform(0.0, 1.0), 0.0 if k > 180 else 1.0))
+        fault = FaultState(rudder_stuck=(k // 40) % 3 == 1, rudder_stuck_angle=-0.3,
+                           rudder_stuck_at_current=(k // 60) % 2 == 1,
+                           T1_effectiveness=rng.uniform(0.0, 1.0), T2_effectiveness=0.0 if k > 180 else 1.0)
         h = 0.25 if k % 40 == 39 else (0.01, 0.05, 0.003)[k % 3]  # 0.25 s: 250 sub-steps, in blocks
-        Theta_fast = fast.advance(t, h, cmd, d_held, **faults)
-        Theta_slow = slow.advance(t, h, cmd, d_held, **faults)
+        Theta_fast = fast.advance(t, h, cmd, d_held, fault)
+        Theta_slow = slow.advance(t, h, cmd, d_held, fault)
         assert np.array_equal(Theta_fast, Theta_slow)
         np.testing.assert_allclose(fast.state, slow.state, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(fast.tau_applied(Theta_fast), slow.tau_applied(Theta_slow), rtol=1e-12, atol=1e-12)

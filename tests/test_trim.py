@@ -25,7 +25,8 @@ from auv_model.parameters import TABLE1 as P
 from fmu_controller.mpc.trim import steady_state_target
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.settings import MPCSettings as DefaultSettings
-from fmu_controller.signals import (STATUS_NOT_CONTROLLABLE, STATUS_REDUCED_ROBUSTNESS, STATUS_SOLVED, FaultInfo)
+from fmu_common.faults import FaultState
+from fmu_controller.signals import (STATUS_NOT_CONTROLLABLE, STATUS_REDUCED_ROBUSTNESS, STATUS_SOLVED)
 
 U = 2.7                                  # surge speed held [m/s]
 T_M = 50.0
@@ -84,7 +85,7 @@ def boundaries() -> tuple[float, float]:
 
 def target(d_N: float, d_Y: float = 0.0):
     mode = law().mode((0, 1), (1.0, E2))
-    return steady_state_target((0.0, d_Y, d_N), U, T_M, FaultInfo(True, ALPHA, 1.0, E2), P, inputs=[0, 1],
+    return steady_state_target((0.0, d_Y, d_N), U, T_M, FaultState.belief(True, ALPHA, (1.0, E2)), P, inputs=[0, 1],
                                weights=weights(), bounds=(mode.tube.lb, mode.tube.ub))
 
 
@@ -97,7 +98,7 @@ def rows_left(t, d) -> np.ndarray:
 def law_status(d_N: float) -> int:
     """The status the law's target gives a known stuck rudder and T2 at E2 with d_hat = (0, 0, d_N)."""
     lw = law()
-    fault = FaultInfo(True, ALPHA, 1.0, E2)
+    fault = FaultState.belief(True, ALPHA, (1.0, E2))
     _, mode, lw.last_mode, e4 = lw._selection(fault)
     lw.d_hat, lw._target_key = np.array([0.0, 0.0, d_N]), None
     lw._steady_target(mode, fault, U, e4)
@@ -165,7 +166,7 @@ def test_target_balances_plus_d_hat_not_minus():
 
 
 def test_no_usable_actuator_is_no_trim():
-    t = steady_state_target((0.0, 0.0, 0.0), U, T_M, FaultInfo(True, ALPHA, 0.0, 0.0))
+    t = steady_state_target((0.0, 0.0, 0.0), U, T_M, FaultState.belief(True, ALPHA, (0.0, 0.0)))
     assert not t.exists and not t.robust and "no usable actuator" in t.reason
 
 

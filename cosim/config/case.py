@@ -15,7 +15,7 @@ Format (see ``cosim/cases/case1.toml``; a new case starts as a copy of one)::
 
     [fault]                        # optional: the fault, stated once (cosim.config.fault)
     time = 1.5                     # [s]
-    rudder_stuck_angle = 0.2617993877991494   # [rad]; or rudder_stuck_at_current, T1/T2_effectiveness
+    rudder_stuck_angle = 0.2617993877991494   # [rad]; or another field of fmu_common.faults
                                    # several faults: [[fault]] tables, each with its own time
 
     [fmus.plant]                   # one table per instance, in stepping order (Gauss-Seidel)

@@ -31,8 +31,8 @@ Axes (defaults from the base case where it has them):
                        fault_tolerant = false and the rudder alone, the paper's MPC; the same over all
                        actuators; BFTC.fmu)
     fault_info         oracle | detect                              (default: the base case's)
-    fault_type         none | rudder_stuck | rudder_stuck_at_current | T1_effectiveness | T2_effectiveness,
-                       or several joined by "+" (e.g. "T1_effectiveness+rudder_stuck")
+    fault_type         none or a kind of fault (``fmu_common.faults.FAULT_KINDS``: rudder_stuck,
+                       T1_effectiveness, ...), or several joined by "+" (e.g. "T1_effectiveness+rudder_stuck")
     rudder_stuck_angle_deg  the fault's rudder_stuck_angle in degrees, within eq. (6)'s range
                        (rudder_stuck only; default: the base case's [fault])
     fault_time         [s]                                           (default: the base case's)
@@ -75,7 +75,8 @@ from fmu_controller.settings import FAULT_INFO
 from cosim import COSIM_DIR
 from cosim.config.case import COUPLINGS, Case, ControllerConfig, load_case, read_toml
 from cosim.config.errors import ConfigError, SweepError
-from cosim.config.fault import Fault
+from cosim.config.fault import Fault, fault_of, kind_row
+from fmu_common.faults import FAULT_KINDS
 from cosim.config.schema import check, problems_text
 
 SWEEPS_DIR = COSIM_DIR / "sweeps"
@@ -86,7 +87,6 @@ CONTROLLERS = {
                                                                           "actuators": "all"}),
     "bftc": ControllerConfig("bftc", "BFTC", "BFTC", {"fault_tolerant": True}),
 }
-FAULT_COMPONENTS = ("rudder_stuck", "rudder_stuck_at_current", "T1_effectiveness", "T2_effectiveness")
 AXES = ("controller", "fault_info", "fault_type", "rudder_stuck_angle_deg", "fault_time", "effectiveness",
         "disturbance_scale", "model_scale", "bias_N", "bias_Y", "disturbance_estimation", "detect_model_uncertainty",
         "second_fault", "seed", "current_speed")
@@ -170,33 +170,28 @@ def fault_components(fault_type: str) -> list[str]:
     if fault_type == "none":
         return []
     parts = [p.strip() for p in str(fault_type).split("+")]
-    bad = [p for p in parts if p not in FAULT_COMPONENTS]
+    bad = [p for p in parts if p not in FAULT_KINDS]
     if bad or not parts:
         raise SweepError(f"fault_type {fault_type!r}: unknown part(s) {bad}; use 'none' or "
-                         f"{', '.join(FAULT_COMPONENTS)} joined by '+'")
+                         f"{', '.join(FAULT_KINDS)} joined by '+'")
     return parts
 
 
 def parse_fault_text(text: Any) -> Fault:
     """A fault from the ``second_fault`` axis's text ``PART[=VALUE][+PART[=VALUE]...]@TIME``: PART is a
     ``fault_type`` part, VALUE a thruster's effectiveness or the stuck angle in degrees (e.g.
-    ``"T2_effectiveness=0.5@5"``, ``"rudder_stuck=-10@3"``, ``"rudder_stuck_at_current@2.5"``)."""
+    ``"T2_effectiveness=0.5@5"``, ``"rudder_stuck=-10@3"``; a flag kind takes no VALUE)."""
     if not isinstance(text, str) or "@" not in text:
         raise SweepError(f"second_fault {text!r} is not of the form PART[=VALUE][+...]@TIME, e.g. 'T2_effectiveness=0.5@5'")
     parts, _, when = text.rpartition("@")
-    fields: dict[str, Any] = {}
+    values: dict[str, Any] = {}
     try:
-        fields["time"] = float(when)
+        time = float(when)
         for part in parts.split("+"):
             name, _, value = part.strip().partition("=")
             fault_components(name)
-            if name == "rudder_stuck":
-                fields["rudder_stuck_angle"] = math.radians(float(value))
-            elif name == "rudder_stuck_at_current":
-                fields["rudder_stuck_at_current"] = True
-            else:
-                fields[name] = float(value)
-        return Fault(**fields)
+            values[name] = value if kind_row(name).is_flag else float(value)
+        return fault_of(time, values)
     except (ValueError, SweepError) as exc:
         detail = "; ".join(e["msg"] for e in exc.errors(include_url=False)) if hasattr(exc, "errors") else str(exc)
         raise SweepError(f"second_fault {text!r}: {detail}") from None

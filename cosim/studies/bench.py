@@ -34,14 +34,16 @@ from dataclasses import replace
 
 import numpy as np
 
-from cosim.studies.closed_loop import StuckRudder, run
+from cosim.config.fault import Fault
+
+from cosim.studies.closed_loop import run
 from cosim.studies.ipopt_reference import IpoptTubeMPC
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.supervisor import Supervisor
 from auv_model.disturbance import EQ38
 from fmu_plant.plant import AUVPlantModel
 
-FAULT = StuckRudder(1.5, math.radians(15.0))
+FAULT = Fault(time=1.5, rudder_stuck_angle=math.radians(15.0))
 T_M = 50.0
 CO_SIM_CONTROLLERS = ("ftmpc", "mpc", "mpc_all", "bftc")
 

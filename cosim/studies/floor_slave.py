@@ -5,15 +5,18 @@ setting the inputs, calling doStep and getting the outputs when the model costs 
 :mod:`cosim.studies.plant_speed` builds it and times it beside ``AUVPlant.fmu``.
 
 Inputs and outputs have AUVPlant's names, types and start values (parameters are left out:
-they are set once, not per step). A plain ``Fmi2Slave`` on purpose, with no project package
-bundled, so the floor is pythonfmu's alone.
+they are set once, not per step; the fault inputs from the fault table, ``fmu_common.faults``). A
+plain ``Fmi2Slave`` on purpose, with only ``fmu_common`` bundled (for that table, read once when the
+slave is made), so the per-step floor is pythonfmu's alone.
 """
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
+from fmu_common.faults import FAULT_INPUTS
+
 REAL_INPUTS = {"T1": 0.0, "T2": 0.0, "T3": 0.0, "delta_R_cmd": 0.0, "d_X": 0.0, "d_Y": 0.0, "d_N": 0.0,
-               "rudder_stuck_angle": 0.0, "T1_effectiveness": 1.0, "T2_effectiveness": 1.0}
-BOOLEAN_INPUTS = ("rudder_stuck", "rudder_stuck_at_current")
+               **{r.name: r.healthy for r in FAULT_INPUTS if not r.is_flag}}
+BOOLEAN_INPUTS = tuple(r.name for r in FAULT_INPUTS if r.is_flag)
 OUTPUTS = ("x", "y", "psi", "u", "v", "r", "delta_R", "tau_X", "tau_Y", "tau_N",
            "psi_meas", "r_meas", "u_meas", "v_meas", "x_meas", "y_meas", "delta_R_meas")
 BOOLEAN_OUTPUTS = ("heading_valid", "yaw_rate_valid", "dvl_valid", "position_valid", "rudder_valid")

@@ -17,9 +17,9 @@ from fmu_controller.signals import (
     STATUS_FALLBACK,
     STATUS_SOLVED,
     Command,
-    FaultInfo,
     Measurement,
 )
+from fmu_common.faults import FaultState
 
 
 class IpoptTubeMPC(TubeMPC):
@@ -64,7 +64,7 @@ class IpoptTubeMPC(TubeMPC):
         ubg = np.concatenate([np.zeros(n_g), np.zeros(3), np.full(3, np.inf)])
         return solver, lbg, ubg, n_moves
 
-    def step(self, meas: Measurement, psi_ref: float, fault: FaultInfo) -> Command:
+    def step(self, meas: Measurement, psi_ref: float, fault: FaultState) -> Command:
         s, N = self.s, self.s.horizon
         name = "fault" if fault.rudder_stuck else "healthy"
         mode, (solver, lbg, ubg, n_moves) = self.modes[name], self._nlp[name]
@@ -73,7 +73,7 @@ class IpoptTubeMPC(TubeMPC):
         z = np.array([float(model.ssa(meas.psi - psi_ref)), meas.v, meas.r])
         Theta_on_way = self.last_Theta.copy()
         if fault.rudder_stuck:
-            Theta_on_way[3] = fault.alpha
+            Theta_on_way[3] = fault.rudder_stuck_angle
         z_pred = np.array(self.lateral.F(z, Theta_on_way, u)).ravel()
         lbx = np.concatenate([np.tile(mode.tube.lb, n_moves), z_pred - mode.tube.s_bar,
                               np.full(3 * N, -np.inf), [0.0]])
@@ -95,7 +95,7 @@ class IpoptTubeMPC(TubeMPC):
             status = STATUS_FALLBACK
             self.fallbacks += 1
             Theta_sel = mode.tube.K @ z_pred
-        Theta = np.array([0.0, 0.0, s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
+        Theta = np.array([0.0, 0.0, s.T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
         Theta[sel] = np.clip(Theta_sel, mode.lb, mode.ub)
         self.last_Theta = Theta
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), cost, status)

@@ -4,8 +4,8 @@ Definitions (SI and radians inside, degrees only in the reported names ending in
 
 * heading error e_psi = ssa(plant.psi - guidance.psi_ref) (smallest signed angle);
 * "after the fault": samples with t >= the fault time, the first communication point at which
-  the scenario injects a fault into the plant (rudder_stuck or rudder_stuck_at_current set true,
-  or T1_effectiveness / T2_effectiveness set below 1; t = 0 when the scenario has no fault);
+  the scenario injects a fault into the plant (any fault input of ``fmu_common.faults``: a rudder
+  stuck, a thruster's effectiveness below 1; t = 0 when the scenario has no fault);
 * heading error RMS (``heading_error_rms_deg``): sqrt(mean(e_psi^2)) over the samples after the fault;
 * false alarms (``false_alarm``, ``false_alarms_per_hour``): :mod:`cosim.studies.alarms`;
 * settling time: time after the fault until |e_psi| stays within 1 deg to the end of the run

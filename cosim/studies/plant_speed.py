@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from auv_model.disturbance import EQ38 as EQ38_DISTURBANCE
+from cosim import ROOT
 from cosim.fmus.builder import BUILD_DIR, ensure_built
 
 FLOOR_SCRIPT = Path(__file__).resolve().parent / "floor_slave.py"
@@ -43,10 +44,11 @@ def build_floor(force: bool = False, own_binary: bool = True) -> Path:
     from cosim.fmus.builder import build_script
 
     dest = FLOOR_FMU if own_binary else PYTHONFMU_FLOOR_FMU
-    newest = max(FLOOR_SCRIPT.stat().st_mtime, SOURCE.stat().st_mtime if own_binary else 0.0)
+    newest = max(FLOOR_SCRIPT.stat().st_mtime, (ROOT / "fmu_common" / "faults.py").stat().st_mtime,
+                 SOURCE.stat().st_mtime if own_binary else 0.0)
     if not force and dest.exists() and dest.stat().st_mtime > newest:
         return dest
-    return build_script(FLOOR_SCRIPT, dest, own_binary=own_binary)
+    return build_script(FLOOR_SCRIPT, dest, project_files=[ROOT / "fmu_common"], own_binary=own_binary)
 
 
 def build_both(force: bool = False, native: bool = True) -> dict[str, Path]:

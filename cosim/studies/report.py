@@ -284,7 +284,8 @@ thrust figure implies (see the arithmetic), 5 is beyond what the thrusters can b
 
 def rudder_sensitivity() -> str:
     """Case 1 (detect) with stronger rudders, in-process (cosim.studies.closed_loop, the same code as the FMUs)."""
-    from cosim.studies.closed_loop import StuckRudder, heading_error_deg, run
+    from cosim.config.fault import Fault
+    from cosim.studies.closed_loop import heading_error_deg, run
     from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
     from fmu_controller.supervisor import Supervisor
     from auv_model.disturbance import EQ38 as eq38
@@ -299,7 +300,7 @@ def rudder_sensitivity() -> str:
                           params=p)                  # the cases' law: the paper's
             sup = Supervisor(law, "detect", tolerant)
             df = run(sup, AUVPlantModel(params=p, disturbance=eq38), 10.0, 50.0, lambda s: 0.0,
-                     StuckRudder(1.5, math.radians(15.0)))
+                     Fault(time=1.5, rudder_stuck_angle=math.radians(15.0)))
             e = heading_error_deg(df)
             after = df["time"].to_numpy() >= 1.5
             rows.append(f"| {k:g} | {label} | {np.max(np.abs(e[after])):.3g} deg | {e[-1]:.3g} deg | "

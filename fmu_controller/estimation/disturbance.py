@@ -41,7 +41,7 @@ import numpy as np
 from auv_model import model
 from auv_model.parameters import AUVParameters, TABLE1
 from fmu_controller.estimation.force_residual import ResidualEstimator
-from fmu_controller.signals import FaultInfo
+from fmu_common.faults import FaultState
 
 __all__ = ["DisturbanceEstimatorSettings", "DisturbanceEstimator", "believed_applied"]
 
@@ -82,7 +82,7 @@ class DisturbanceEstimatorSettings:
         return math.exp(-self.sample_time / self.time_constant)
 
 
-def believed_applied(Theta_cmd, delta_R_meas: float, fault: FaultInfo = FaultInfo(),
+def believed_applied(Theta_cmd, delta_R_meas: float, fault: FaultState = FaultState(),
                      p: AUVParameters = TABLE1) -> np.ndarray:
     """Theta the controller believes acted: saturated command (eq. 13), known effectiveness, measured rudder.
 
@@ -92,7 +92,7 @@ def believed_applied(Theta_cmd, delta_R_meas: float, fault: FaultInfo = FaultInf
         [T1, T2, T3, delta_R_cmd] that acted over the interval [N, N, N, rad].
     delta_R_meas : float
         Measured rudder angle over that interval [rad] (eq. 6; a stuck rudder's alpha).
-    fault : FaultInfo
+    fault : FaultState
         Known thruster effectiveness e1, e2 (the rudder is taken from the measurement).
     """
     Theta = model.apply_thruster_effectiveness(model.saturate(Theta_cmd, p), *fault.effectiveness)
@@ -121,7 +121,7 @@ class DisturbanceEstimator(ResidualEstimator):
         self._clip, self._beta = np.asarray(settings.d_inst_clip, dtype=float), settings.beta
         self._rate_step = settings.sample_time * np.asarray(settings.d_rate_bar, dtype=float)
 
-    def update(self, nu, delta_R_meas: float, fault: FaultInfo = FaultInfo()) -> np.ndarray:
+    def update(self, nu, delta_R_meas: float, fault: FaultState = FaultState()) -> np.ndarray:
         """Feed the measurement at t_k; returns d_hat, shape (3,) [N, N, N m].
 
         Parameters
@@ -130,7 +130,7 @@ class DisturbanceEstimator(ResidualEstimator):
             [u, v, r] measured at t_k [m/s, m/s, rad/s].
         delta_R_meas : float
             Rudder angle measured at t_k (applied over [t_{k-1}, t_k]) [rad].
-        fault : FaultInfo
+        fault : FaultState
             What the controller knows of the thrusters' effectiveness (the same as the MPC uses).
         """
         nu = np.asarray(nu, dtype=float)

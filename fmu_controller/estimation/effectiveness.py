@@ -144,7 +144,7 @@ class EffectivenessEstimator(ResidualEstimator):
     Per sample, in this order::
 
         est.update(t, nu, delta_R_meas, rudder_known_stuck)   # measurement at t_k
-        fault = FaultInfo(..., *est.reported)                 # what the law may use
+        fault = FaultState(..., *est.reported)                 # what the law may use
         est.published(Theta_cmd)                              # the command it publishes, shape (4,)
     """
 

@@ -1,12 +1,9 @@
 """The one port contract of every heading-controller FMU (FTMPC.fmu, BFTC.fmu).
 
 inputs      x, y [m], psi [rad], u, v [m/s], r [rad/s], delta_R_meas [rad], psi_ref [rad];
-            oracle fault inputs, read only when fault_info = "oracle":
-            fault_rudder_stuck (Boolean), fault_rudder_stuck_angle [rad];
-            fault_rudder_stuck_at_current (Boolean): the rudder froze at its measured angle
-            delta_R_meas of the sample at which this becomes true;
-            fault_T1_effectiveness, fault_T2_effectiveness [1] in [0, 1], default 1
-            (applied T_i = effectiveness * command; 0 = dead thruster);
+            oracle fault inputs, read only when fault_info = "oracle": fault_ + each plant fault input
+            (fmu_common.faults.FAULT_INPUTS; a rudder stuck at its current angle is stuck at the measured
+            delta_R_meas of the sample at which that input becomes true);
             heading_valid, yaw_rate_valid, dvl_valid, position_valid, rudder_valid (Boolean, default
             true): each sensor channel's valid flag (the plant's <channel>_valid)
 outputs     T1, T2, T3 [N], delta_R_cmd [rad]; solve_time [s], cost [1], status (Integer, 0 = solved),
@@ -49,13 +46,14 @@ import math
 import time
 from typing import Any
 
-from auv_model.parameters import TABLE1, AUVParameters
+from auv_model.parameters import AUVParameters
+from fmu_common.faults import FAULT_INPUTS, ORACLE_PREFIX, FaultState, checked_inputs, declare_fault_inputs
 from fmu_common.sensor_settings import CHANNELS, SensorSettings, is_ideal
 from fmu_common.slave import InputError, SafeSlave
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.estimation.state_filter import StateFilter
 from fmu_controller.settings import ControllerSettings
-from fmu_controller.signals import FaultInfo, Measurement
+from fmu_controller.signals import Measurement
 from fmu_controller.supervisor import Supervisor
 
 _STATE = (("x", "m"), ("y", "m"), ("psi", "rad"), ("u", "m/s"), ("v", "m/s"), ("r", "rad/s"))
@@ -79,15 +77,7 @@ class ControllerSlave(SafeSlave):
         super().__init__(**kwargs)
         for name, unit, text in _MEAS:
             self.declare(name, "input", 0.0, text, unit, required=True)
-        self.declare("fault_rudder_stuck", "input", False, "oracle: rudder is stuck (fault_info = oracle)")
-        self.declare("fault_rudder_stuck_angle", "input", 0.0, "oracle: stuck rudder angle alpha (fault_info = oracle)",
-                     "rad", min=TABLE1.delta_R_min, max=TABLE1.delta_R_max)
-        self.declare("fault_rudder_stuck_at_current", "input", False,
-                     "oracle: the rudder froze at its measured angle when this became true (fault_info = oracle)")
-        for k in (1, 2):
-            self.declare(f"fault_T{k}_effectiveness", "input", 1.0,
-                         f"oracle: effectiveness of thruster T{k} in [0, 1], 0 = dead (fault_info = oracle)",
-                         "1", min=0.0, max=1.0)
+        declare_fault_inputs(self, oracle=True)
         for ch in CHANNELS:
             self.declare(f"{ch.name}_valid", "input", True, f"{ch.text}: the channel's valid flag (plant."
                          f"{ch.name}_valid; false: the sample was lost, the value held)")
@@ -153,7 +143,7 @@ class ControllerSlave(SafeSlave):
         # read only with fault_info = "oracle" (and the angle only while the rudder is stuck): range
         # checked in on_step when they are read; delta_R_meas: a value outside the rudder range is a
         # sensor fault (flagged), not a refused input
-        return ("fault_rudder_stuck_angle", "fault_T1_effectiveness", "fault_T2_effectiveness")
+        return tuple(r.oracle_name for r in FAULT_INPUTS if r.low is not None)
 
     # -------------------------------------------------------------- FMI hooks
     def on_exit_initialization(self):
@@ -185,10 +175,8 @@ class ControllerSlave(SafeSlave):
 
     def on_step(self, t, h):
         if self.fault_info == "oracle":
-            if self.fault_rudder_stuck:
-                self.check_range("fault_rudder_stuck_angle")
-            self.check_range("fault_T1_effectiveness")
-            self.check_range("fault_T2_effectiveness")
+            for name in checked_inputs(FaultState.read(self, ORACLE_PREFIX), ORACLE_PREFIX):
+                self.check_range(name)
         n = h / self.sample_time
         if abs(n - round(n)) > 1e-6 or round(n) < 1:
             raise InputError(f"communication step {h} s is not a multiple of sample_time {self.sample_time} s")
@@ -211,13 +199,11 @@ class ControllerSlave(SafeSlave):
         rudder_valid = rudder_valid and bool(self.rudder_valid)
         meas = Measurement(t, self.x, self.y, self.psi, self.u, self.v, self.r, self.delta_R_meas)
         valid = {ch.name: bool(getattr(self, f"{ch.name}_valid")) for ch in CHANNELS}
-        oracle = FaultInfo(bool(self.fault_rudder_stuck), float(self.fault_rudder_stuck_angle),
-                           float(self.fault_T1_effectiveness), float(self.fault_T2_effectiveness),
-                           bool(self.fault_rudder_stuck_at_current))
+        oracle = FaultState.read(self, ORACLE_PREFIX)
         cmd, known = self._supervisor.sample(meas, float(self.psi_ref), oracle, rudder_valid=rudder_valid, valid=valid)
         self._estimate_outputs(meas)
         self.fault_detected = known.rudder_stuck
-        self.fault_angle_est = known.alpha if known.rudder_stuck else 0.0
+        self.fault_angle_est = known.rudder_stuck_angle if known.rudder_stuck else 0.0
         self.T1_effectiveness_est, self.T2_effectiveness_est = self._supervisor.effectiveness_estimate
         self.T1, self.T2, self.T3, self.delta_R_cmd = cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd
         self.cost, self.status = float(cmd.cost), int(cmd.status)

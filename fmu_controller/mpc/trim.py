@@ -26,7 +26,7 @@ import numpy as np
 from auv_model import model
 from auv_model.compiled import BufferedFunction
 from auv_model.parameters import AUVParameters, TABLE1
-from fmu_controller.signals import FaultInfo
+from fmu_common.faults import FaultState
 
 __all__ = ["DEAD_EFFECTIVENESS", "INPUT_NAMES", "V_MAX", "Target", "SteadyStateTarget", "steady_state_target",
            "usable_inputs", "default_weights"]
@@ -87,7 +87,7 @@ class SteadyStateTarget:
         return abs(self.v) > 1e-6
 
 
-def usable_inputs(fault: FaultInfo, candidates=(0, 1, 3)) -> list[int]:
+def usable_inputs(fault: FaultState, candidates=(0, 1, 3)) -> list[int]:
     """The inputs a trim may use: T1, T2 unless dead (e < ``DEAD_EFFECTIVENESS``), delta_R unless stuck."""
     e = fault.effectiveness
     return [i for i in candidates if (i == 3 and not fault.rudder_stuck) or (i in (0, 1) and e[i] >= DEAD_EFFECTIVENESS)]
@@ -244,7 +244,7 @@ def _solver(p: AUVParameters) -> _Solver:
     return _SOLVERS[key]
 
 
-def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInfo(), p: AUVParameters = TABLE1,
+def steady_state_target(d_hat, u: float, T_m: float, fault: FaultState = FaultState(), p: AUVParameters = TABLE1,
                         inputs=None, weights=None, bounds=None, tol: float = 1e-3,
                         v0: float = 0.0, step_tol: float = 1e-9) -> SteadyStateTarget:
     """The least-effort trim of the lateral dynamics (sway and yaw rows of eq. 4 at r = 0, u held) with
@@ -265,7 +265,7 @@ def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInf
         Surge speed held over the trim [m/s].
     T_m : float
         Main-thruster force T3 [N].
-    fault : FaultInfo
+    fault : FaultState
         Known actuator state: rudder stuck at alpha, effectiveness e1, e2.
     inputs : sequence of int, optional
         The optimised inputs (indices into Theta); default ``usable_inputs(fault)``. Inputs that are
@@ -291,7 +291,7 @@ def steady_state_target(d_hat, u: float, T_m: float, fault: FaultInfo = FaultInf
     chosen = list(usable if inputs is None else [i for i in inputs if i in usable])
     keep = [k for k, i in enumerate(inputs) if i in usable] if inputs is not None else list(range(len(chosen)))
     names = tuple(INPUT_NAMES[i] for i in chosen)
-    Theta = np.array([0.0, 0.0, T_m, fault.alpha if fault.rudder_stuck else 0.0])
+    Theta = np.array([0.0, 0.0, T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
     hw_lo, hw_hi = np.array(p.Theta_min)[chosen], np.array(p.Theta_max)[chosen]
     if not chosen:
         r = _solver(p).eval(0.0, Theta, e4, u, d_hat)[0]

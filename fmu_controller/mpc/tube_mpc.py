@@ -28,7 +28,7 @@ Per sample (T = sample_time):
 On a solver failure the shifted previous plan plus the ancillary law is applied and
 ``status`` = 1; with no previous plan the ancillary LQR law alone.
 
-Thruster faults (loss of effectiveness e_i in [0, 1], known through ``FaultInfo``): the
+Thruster faults (loss of effectiveness e_i in [0, 1], known through ``FaultState``): the
 prediction model and the force map use B_tau diag(e), i.e. the columns of the thrusters scaled
 by their effectiveness; a thruster with e_i < ``DEAD_EFFECTIVENESS`` is dropped from the
 optimised set (commanded 0). A *mode* (tube, K, P, tightened bounds, QP solver, plan) is kept
@@ -84,8 +84,8 @@ from fmu_controller.mpc.qp import Kernel, condense
 from fmu_controller.mpc.trim import DEAD_EFFECTIVENESS, INPUT_NAMES, Target, steady_state_target
 from fmu_controller.mpc.tube import Tube, make_tube
 from fmu_controller.settings import MPCSettings
-from fmu_controller.signals import (STATUS_FALLBACK, STATUS_NOT_CONTROLLABLE, STATUS_REDUCED_ROBUSTNESS, STATUS_SOLVED,
-                                    Command, FaultInfo, Measurement)
+from fmu_common.faults import FaultState
+from fmu_controller.signals import (STATUS_FALLBACK, STATUS_NOT_CONTROLLABLE, STATUS_REDUCED_ROBUSTNESS, STATUS_SOLVED, Command, Measurement)
 
 EFFECTIVENESS_RESOLUTION = 1e-3
 """Known effectiveness is rounded to this before use, so a mode is built once per fault, not per sample."""
@@ -190,7 +190,7 @@ class TubeMPC:
             return "none"
         return "+".join(INPUT_NAMES[i] + ("" if e == 1.0 else f"*{e:g}") for i, e in zip(inputs, eff))
 
-    def select(self, fault: FaultInfo) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    def select(self, fault: FaultState) -> tuple[tuple[int, ...], tuple[float, ...]]:
         """The optimised inputs and their effectiveness for what is known about the actuators."""
         e = self.effectiveness4(fault)
         if fault.rudder_stuck:
@@ -201,7 +201,7 @@ class TubeMPC:
         return inputs, tuple(float(e[i]) for i in inputs)
 
     @staticmethod
-    def effectiveness4(fault: FaultInfo) -> np.ndarray:
+    def effectiveness4(fault: FaultState) -> np.ndarray:
         """[e1, e2, 1, 1], rounded to ``EFFECTIVENESS_RESOLUTION`` (the plant's diag(e) of B_tau columns)."""
         e = [min(max(round(float(x) / EFFECTIVENESS_RESOLUTION) * EFFECTIVENESS_RESOLUTION, 0.0), 1.0)
              for x in fault.effectiveness]
@@ -214,7 +214,7 @@ class TubeMPC:
             self.modes[name] = self._make_mode(tuple(inputs), eff)
         return self.modes[name]
 
-    def _selection(self, fault: FaultInfo) -> tuple:
+    def _selection(self, fault: FaultState) -> tuple:
         """(inputs, mode, mode name, effectiveness4) for this fault knowledge, cached per value."""
         key = (bool(fault.rudder_stuck), *fault.effectiveness)
         entry = self._selections.get(key)
@@ -280,14 +280,14 @@ class TubeMPC:
         return np.kron(Tb, np.eye(m))
 
     # ------------------------------------------------------------------ per sample
-    def step(self, meas: Measurement, psi_ref: float, fault: FaultInfo) -> Command:
+    def step(self, meas: Measurement, psi_ref: float, fault: FaultState) -> Command:
         s = self.s
         inputs, mode, self.last_mode, e4 = self._selection(fault)
         u = float(meas.u)
         e_psi = float(model.ssa(meas.psi - psi_ref))
         Theta_on_way = self.last_Theta.copy()
         if fault.rudder_stuck:
-            Theta_on_way[3] = fault.alpha
+            Theta_on_way[3] = fault.rudder_stuck_angle
         if self.estimator is not None:
             fault_key = (bool(fault.rudder_stuck), float(e4[0]), float(e4[1]))
             if self._fault_key is not None and fault_key != self._fault_key:
@@ -296,7 +296,7 @@ class TubeMPC:
             # d_hat explains the rudder with the angle the law predicts and trims with: once the rudder is known
             # stuck, alpha, so an error in alpha (sensor noise and bias in its estimate) is absorbed as a
             # persistent disturbance instead of being left as a steady heading offset
-            rudder = fault.alpha if fault.rudder_stuck else float(meas.delta_R_meas)
+            rudder = fault.rudder_stuck_angle if fault.rudder_stuck else float(meas.delta_R_meas)
             self.d_hat = self.estimator.update(np.array([u, meas.v, meas.r]), rudder, fault)
         if mode.tube is None:
             return self._not_controllable(fault)
@@ -346,7 +346,7 @@ class TubeMPC:
         else:
             status = STATUS_FALLBACK
             self.fallbacks += 1
-            Theta = np.array([0.0, 0.0, s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
+            Theta = np.array([0.0, 0.0, s.T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
             Theta[list(inputs)] = np.clip(self._fallback(mode, k.aux[0:3].copy()), mode.lb, mode.ub)
         if not np.isfinite(Theta).all():  # last line of defence: never publish NaN
             Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
@@ -364,9 +364,9 @@ class TubeMPC:
             self.estimator.published(Theta)
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), cost, status)
 
-    def _not_controllable(self, fault: FaultInfo) -> Command:
+    def _not_controllable(self, fault: FaultState) -> Command:
         """No yaw authority: thrusters off, the rudder where it is stuck (or centred), status 2."""
-        Theta = np.array([0.0, 0.0, self.s.T_m, fault.alpha if fault.rudder_stuck else 0.0])
+        Theta = np.array([0.0, 0.0, self.s.T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
         self.last_Theta = Theta
         self.sat_errors.clear()
         if self.estimator is not None:
@@ -374,7 +374,7 @@ class TubeMPC:
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), 0.0,
                        STATUS_NOT_CONTROLLABLE)
 
-    def _steady_target(self, mode: _Mode, fault: FaultInfo, u: float, e4: np.ndarray) -> "Target":
+    def _steady_target(self, mode: _Mode, fault: FaultState, u: float, e4: np.ndarray) -> "Target":
         """The steady-state target against d_hat (0 without estimation) for this mode: heading held
         (e_psi = r = 0), the sway speed v and the optimised inputs Theta_t of least weighted effort
         ``1/2 (q_v v^2 + Theta_t' R_Theta Theta_t)`` over the whole family of trims in v, within the
@@ -391,7 +391,7 @@ class TubeMPC:
         v0 = float(self.target.y[1]) if same_mode else 0.0     # warm start: the last target's sway speed
         self._target_key = (name, u, float(d[1]), float(d[2]))
         inputs = list(mode.inputs)
-        known = FaultInfo(fault.rudder_stuck, fault.alpha, float(e4[0]), float(e4[1]))
+        known = FaultState.belief(fault.rudder_stuck, fault.rudder_stuck_angle, (float(e4[0]), float(e4[1])))
         w = np.concatenate([[self.s.q_v], np.diag(mode.R_Theta)])
         t = steady_state_target(d, u, self.s.T_m, known, self.p, inputs=inputs, weights=w,
                                 bounds=(mode.tube.lb, mode.tube.ub), v0=v0, step_tol=TARGET_STEP_TOL)

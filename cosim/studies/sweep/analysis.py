@@ -31,17 +31,17 @@ def trim_check(run: Mapping[str, Any], df, fault) -> dict[str, Any]:
 
     from auv_model.parameters import TABLE1
     from fmu_controller.mpc.trim import steady_state_target
-    from fmu_controller.signals import FaultInfo
+    from fmu_common.faults import FaultState
 
     t = df["time"].to_numpy()
     late = t >= t[-1] - TRIM_WINDOW_S
     u = float(np.mean(df["plant.u"].to_numpy()[late]))
-    stuck = fault is not None and (fault.rudder_stuck_angle is not None or fault.rudder_stuck_at_current)
+    stuck = fault is not None and fault.hits("rudder")
     alpha = float(df["plant.delta_R"].to_numpy()[-1]) if stuck else 0.0
     e = [1.0 if fault is None or getattr(fault, f"T{k}_effectiveness") is None
          else float(getattr(fault, f"T{k}_effectiveness")) for k in (1, 2)]
     d = (0.0, float(run.get("bias_Y") or 0.0), float(run.get("bias_N") or 0.0))
-    trim = steady_state_target(d, u, 0.0, FaultInfo(stuck, alpha, *e), TABLE1)
+    trim = steady_state_target(d, u, 0.0, FaultState.belief(stuck, alpha, e), TABLE1)
     return {"trim_exists": bool(trim.exists), "trim_v_m_s": float(trim.v), "trim_reason": trim.reason}
 
 

@@ -13,7 +13,7 @@ from typing import Any, Mapping, Optional
 from auv_model.parameters import TABLE1
 from cosim.config.case import CONTROLLER_INSTANCE, Case
 from cosim.config.errors import SweepError
-from cosim.config.fault import PLANT, Fault, FaultTimeline
+from cosim.config.fault import CASE_FIELDS, PLANT, Fault, FaultTimeline, fault_of, kind_row
 from cosim.config.scenario import parse_scenario
 from cosim.config.sweep_spec import (AXES, CONTROLLERS, MODEL_SCALED, NEUTRAL_AXES, NUMERIC_AXES, Spec,
                                      fault_components, parse_fault_text)
@@ -41,13 +41,12 @@ def _normalise(spec: Spec, point: Mapping[str, Any]) -> dict[str, Any]:
     """A run's parameters, complete, with the axes its fault type does not use set to None."""
     p = dict(point)
     parts = fault_components(p["fault_type"])
-    if "rudder_stuck" not in parts:
-        p["rudder_stuck_angle_deg"] = None
-    elif p["rudder_stuck_angle_deg"] is None:
-        raise SweepError(f"{spec.name}: fault_type {p['fault_type']!r} needs rudder_stuck_angle_deg "
-                         f"(the base case has none)")
-    if not any(c.endswith("_effectiveness") for c in parts):
-        p["effectiveness"] = None
+    used = {kind_row(k).sweep_axis for k in parts}
+    for axis in dict.fromkeys(r.sweep_axis for r in CASE_FIELDS if r.sweep_axis):
+        if axis not in used:
+            p[axis] = None
+        elif p[axis] is None:
+            raise SweepError(f"{spec.name}: fault_type {p['fault_type']!r} needs {axis} (the base case has none)")
     if not parts:
         p["fault_time"] = None
     elif p["fault_time"] is None:
@@ -105,16 +104,9 @@ def run_fault(run: Mapping[str, Any]) -> Optional[Fault]:
     parts = fault_components(run["fault_type"])
     if not parts:
         return None
-    fields: dict[str, Any] = {"time": run["fault_time"]}
-    for part in parts:
-        if part == "rudder_stuck":
-            fields["rudder_stuck_angle"] = math.radians(run["rudder_stuck_angle_deg"])
-        elif part == "rudder_stuck_at_current":
-            fields["rudder_stuck_at_current"] = True
-        else:
-            fields[part] = run["effectiveness"]
     try:
-        return Fault(**fields)
+        return fault_of(run["fault_time"], {k: run[kind_row(k).sweep_axis] if kind_row(k).sweep_axis else True
+                                            for k in parts})
     except ValueError as exc:
         detail = "; ".join(e["msg"] for e in exc.errors(include_url=False)) if hasattr(exc, "errors") else str(exc)
         raise SweepError(f"run {run_label(run)}: the fault cannot happen: {detail}") from None
