@@ -27,9 +27,8 @@ Spec format::
 
 Axes (defaults from the base case where it has them):
 
-    controller         ftmpc | mpc | mpc_all | bftc (``CONTROLLERS``: FTMPC.fmu rudder-first; FTMPC.fmu with
-                       fault_tolerant = false and the rudder alone, the paper's MPC; the same over all
-                       actuators; BFTC.fmu)
+    controller         a name of the controller registry (``cosim.config.controllers.REGISTRY``: ftmpc,
+                       FTMPC.fmu rudder-first; mpc, the paper's MPC; the all-actuator MPC; bftc, BFTC.fmu)
     fault_info         oracle | detect                              (default: the base case's)
     fault_type         none or a kind of fault (``fmu_common.faults.FAULT_KINDS``: rudder_stuck,
                        T1_effectiveness, ...), or several joined by "+" (e.g. "T1_effectiveness+rudder_stuck")
@@ -44,7 +43,7 @@ Axes (defaults from the base case where it has them):
     bias_N, bias_Y     constant unknown yaw moment [N m] and sway force [N] on top of the case's
                        disturbance, the plant's d_N / d_Y inputs set at t = 0 (default 0; kept in the twin)
     disturbance_estimation  true | false: the offset-free MPC (``MPCSettings.disturbance_estimation``)
-                       for every FTMPC.fmu controller (ftmpc, mpc, mpc_all alike; BFTC has none);
+                       for every FTMPC.fmu controller (every MPC of the registry alike; BFTC has none);
                        default: the FMU's (false)
     second_fault       a second fault added to the run's fault timeline, as text PART[=VALUE][+...]@TIME
                        (e.g. "T2_effectiveness=0.5@5", "rudder_stuck=-10@3": angle in deg); default none
@@ -73,20 +72,14 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, Stri
 from auv_model.parameters import TABLE1
 from fmu_controller.settings import FAULT_INFO
 from cosim import COSIM_DIR
-from cosim.config.case import COUPLINGS, Case, ControllerConfig, load_case, read_toml
+from cosim.config.case import COUPLINGS, Case, load_case, read_toml
+from cosim.config.controllers import CONTROLLERS
 from cosim.config.errors import ConfigError, SweepError
 from cosim.config.fault import Fault, fault_of, kind_row
 from fmu_common.faults import FAULT_KINDS
 from cosim.config.schema import check, problems_text
 
 SWEEPS_DIR = COSIM_DIR / "sweeps"
-CONTROLLERS = {
-    "ftmpc": ControllerConfig("ftmpc", "FTMPC", "FTMPC", {"fault_tolerant": True, "actuators": "rudder_first"}),
-    "mpc": ControllerConfig("mpc", "FTMPC", "MPC", {"fault_tolerant": False, "actuators": "rudder"}),
-    "mpc_all": ControllerConfig("mpc_all", "FTMPC", "MPC (all actuators)", {"fault_tolerant": False,
-                                                                          "actuators": "all"}),
-    "bftc": ControllerConfig("bftc", "BFTC", "BFTC", {"fault_tolerant": True}),
-}
 AXES = ("controller", "fault_info", "fault_type", "rudder_stuck_angle_deg", "fault_time", "effectiveness",
         "disturbance_scale", "model_scale", "bias_N", "bias_Y", "disturbance_estimation", "detect_model_uncertainty",
         "second_fault", "seed", "current_speed")

@@ -35,6 +35,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
+from cosim.config.controllers import OURS, REGISTRY
+
 __all__ = ["SOURCES", "STOP_TIME", "REL_TOL", "model_dir", "write_crosscheck", "read_csv", "compare",
            "check_with_fmpy"]
 
@@ -61,12 +63,13 @@ class Source:
 
 
 SOURCES = {
-    "AUVPlant": Source("case1", "ftmpc", "plant"),
-    "FTMPC": Source("case1", "ftmpc", "controller"),
-    "BFTC": Source("case3", "bftc", "controller"),
+    "AUVPlant": Source("case1", OURS, "plant"),
+    **{c.fmu: Source(c.reference_case, c.name, "controller") for c in REGISTRY.values() if c.reference_case},
     "Guidance": Source("case3", "bftc", "guidance"),
-    "AUVPlantNative": Source("case1", "ftmpc", "plant", fmu="AUVPlantNative"),   # written when it is built
+    "AUVPlantNative": Source("case1", OURS, "plant", fmu="AUVPlantNative"),   # written when it is built
 }
+"""FMU -> the shipped run whose trace is its cross-check reference (a controller's: the registry's
+``reference_case``)."""
 
 
 def _tool(md) -> tuple[str, str]:

@@ -36,6 +36,7 @@ import numpy as np
 
 from cosim.config.fault import Fault
 
+from cosim.config.controllers import CONTROLLERS, REGISTRY
 from cosim.studies.closed_loop import run
 from cosim.studies.ipopt_reference import IpoptTubeMPC
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
@@ -45,7 +46,7 @@ from fmu_plant.plant import AUVPlantModel
 
 FAULT = Fault(time=1.5, rudder_stuck_angle=math.radians(15.0))
 T_M = 50.0
-CO_SIM_CONTROLLERS = ("ftmpc", "mpc", "mpc_all", "bftc")
+CO_SIM_CONTROLLERS = tuple(REGISTRY)
 
 
 def closed_loop(law, stop: float):
@@ -98,8 +99,6 @@ def co_simulation_section(horizon: int, floor_cycle: float, floor_do_step: float
     from cosim.engine.loop import run_system
     from cosim.engine.system import build_system
     from cosim.fmus.builder import FMUS, ensure_built
-
-    from cosim.config.sweep_spec import CONTROLLERS
 
     case = load_case("case1")
     case = replace(case, controllers={**case.controllers, **{c: CONTROLLERS[c] for c in controllers

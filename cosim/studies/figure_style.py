@@ -23,6 +23,8 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
+from cosim.config.controllers import REGISTRY
+
 __all__ = ["controller_styles", "draw_order", "robust_limits", "OffScale", "note_off_scale", "balanced_wrap",
            "FACTOR", "TWIN_STYLE"]
 
@@ -30,9 +32,9 @@ FACTOR = 2.0
 """A trace is drawn off scale when, without it, the others (and the reference) span less than 1/FACTOR of the axis."""
 DIVERGING_FACTOR = 1.25
 """A controller known not to recover is drawn off scale already when it stretches the axis by this."""
-ON_TOP = ("ftmpc",)
+ON_TOP = tuple(name for name, c in REGISTRY.items() if c.on_top)
 """Drawn last, so they are never hidden under another trace."""
-_LINESTYLES = {"ftmpc": "-", "mpc": "--", "mpc_all": "-", "bftc": (0, (6, 2))}
+_LINESTYLES = {name: c.linestyle for name, c in REGISTRY.items() if c.linestyle is not None}
 _OTHER_LINESTYLES = ("-.", (0, (3, 1, 1, 1)), ":")
 TWIN_STYLE = {"linestyle": (0, (1, 1.5)), "linewidth": 1.6, "alpha": 0.75}
 """A fault-free twin: dotted in its controller's colour, drawn under every run."""

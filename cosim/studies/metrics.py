@@ -44,7 +44,7 @@ heading deviation d_psi = ssa(psi - psi_twin):
 * ``max_position_deviation_m``: max distance between the run's and the twin's (x, y) from the
   fault on.
 
-Metrics that do not apply to a controller are None, not 0 (``NOT_APPLICABLE``: BFTC has no
+Metrics that do not apply to a controller are None, not 0 (the registry's ``NOT_APPLICABLE``: BFTC has no
 optimisation cost, and its status 2 is a saturation alarm of its adaptive law, not a loss of
 yaw authority, so ``cost_mean`` and ``controllable`` say nothing about it).
 """
@@ -55,8 +55,10 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from cosim.config.controllers import NOT_APPLICABLE
+
 __all__ = ["ssa", "fault_time", "controller_metrics", "thruster_detection", "fault_effect", "summarize", "format_table",
-           "SETTLE_BAND_DEG", "RECOVERY_BAND_DEG", "STEADY_WINDOW_S", "NOT_APPLICABLE"]
+           "SETTLE_BAND_DEG", "RECOVERY_BAND_DEG", "STEADY_WINDOW_S"]
 
 SETTLE_BAND_DEG = 1.0
 STEADY_FRACTION = 0.10
@@ -64,8 +66,6 @@ RECOVERY_BAND_DEG = 0.5
 """|psi - psi_twin| below this (strictly) counts as recovered [deg]"""
 STEADY_WINDOW_S = 2.0
 """the steady offset is the mean deviation over the last this many seconds [s]"""
-NOT_APPLICABLE = {"BFTC": ("cost_mean", "controllable", "not_controllable_samples")}
-"""Controller FMU -> the metrics that say nothing about it (reported as None)."""
 
 
 def ssa(angle):

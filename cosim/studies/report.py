@@ -22,6 +22,7 @@ import pandas as pd
 
 from auv_model import TABLE1
 from cosim import ROOT
+from cosim.config.controllers import ALL_ACTUATOR_MPC
 from cosim.studies.runs import CaseResults, read_results, run_case_into
 from fmu_controller.mpc.lateral import steady_surge_speed
 
@@ -234,7 +235,7 @@ def paper_vs_ours_table(paper: CaseResults, ours: CaseResults) -> str:
 def smaller_effect(r: CaseResults) -> bool:
     """FTMPC's max heading deviation from its twin below both MPCs'."""
     ft = fe(r, "ftmpc", "max_heading_deviation_deg")
-    others = [fe(r, c, "max_heading_deviation_deg") for c in ("mpc", "mpc_all") if c in r.summary["controllers"]]
+    others = [fe(r, c, "max_heading_deviation_deg") for c in ("mpc", ALL_ACTUATOR_MPC) if c in r.summary["controllers"]]
     return ft is not None and all(o is not None and ft < o for o in others)
 
 
@@ -395,16 +396,16 @@ all-actuator MPC hold it until the stuck rudder's side force drives a sway whose
   paper's MPC's in all three; in case 3 the fault comes in an LOS corner that FTMPC and the
   all-actuator MPC both fly on saturated thrusters, so the peak is set by the shifted corner
   ({fmt(fe(o['case3'], 'ftmpc', 'max_heading_deviation_deg'), 'deg')} vs
-  {fmt(fe(o['case3'], 'mpc_all', 'max_heading_deviation_deg'), 'deg')}); FTMPC's steady offset is the smaller one in every
+  {fmt(fe(o['case3'], ALL_ACTUATOR_MPC, 'max_heading_deviation_deg'), 'deg')}); FTMPC's steady offset is the smaller one in every
   case ({", ".join(fmt(fe(o[c], 'ftmpc', 'steady_offset_deg'), 'deg') for c in o)} vs the all-actuator MPC's
-  {", ".join(fmt(fe(o[c], 'mpc_all', 'steady_offset_deg'), 'deg') for c in o)}).
+  {", ".join(fmt(fe(o[c], ALL_ACTUATOR_MPC, 'steady_offset_deg'), 'deg') for c in o)}).
 * Not reproduced: the size of FTMPC's own excursion (8 deg, 0.4 m, saturated thrusters in case 1)
   and the paper's timeline in case 2: the first follows from the rudder coefficients the paper
   does not give (with Prestero's values the stuck rudder is weak), the second from the paper's own
   parameters (arithmetic above). Case 2's position error returns to 0 only with the LOS variant
   (a heading rule has no cross-track feedback).
 * Honest finding of ours: the fault-unaware MPC over all actuators already limits the damage to
-  a steady offset of {", ".join(fmt(fe(o[c], 'mpc_all', 'steady_offset_deg'), 'deg') for c in o)} (cases 1-3),
+  a steady offset of {", ".join(fmt(fe(o[c], ALL_ACTUATOR_MPC, 'steady_offset_deg'), 'deg') for c in o)} (cases 1-3),
   because T1, T2 act by feedback; the paper's baseline does not have them. It never returns
   within 0.5 deg of its twin in cases 2 and 3; FTMPC does.
 * Faster than the paper: our iteration time is far below the 10 ms sampling period.
@@ -424,7 +425,7 @@ def readme_table(results: dict[str, dict[str, CaseResults]]) -> str:
          f"{lost_after(o['case1'].traces['mpc'], f1, 5.0):.3g} deg 5 s after, {fmt(c1['mpc']['final_heading_error_deg'], 'deg')} at 10 s"),
         ("case1 FTMPC peak heading after the fault", "8 deg", fmt(c1["ftmpc"]["max_abs_heading_error_after_fault_deg"], "deg")),
         ("case1 fault effect FTMPC / MPC / MPC (all actuators)", "-",
-         " / ".join(fmt(fe(o["case1"], k, "max_heading_deviation_deg"), "", 3) for k in ("ftmpc", "mpc", "mpc_all")) + " deg"),
+         " / ".join(fmt(fe(o["case1"], k, "max_heading_deviation_deg"), "", 3) for k in ("ftmpc", "mpc", ALL_ACTUATOR_MPC)) + " deg"),
         ("case2 conventional MPC 12 s", "-100 deg", fmt(at_e(o["case2"].traces["mpc"], 12.0), "deg")),
         ("case2 FTMPC final heading error", "0 deg", fmt(c2["ftmpc"]["final_heading_error_deg"], "deg")),
         ("case3 max position error FTMPC / BFTC", "9.8 / 16.7 m",

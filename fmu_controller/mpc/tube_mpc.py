@@ -50,7 +50,7 @@ Actuator set (``MPCSettings.actuators``), i.e. what the law optimises while the 
 healthy (a known stuck rudder always hands the heading to Theta_f = [T1, T2], eq. 11):
 
 * ``"all"``: T1, T2 and delta_R with the small split weight R_Theta (our first reading; kept as
-  the fault-unaware baseline ``mpc_all`` with ``fault_tolerant = false``);
+  the fault-unaware all-actuator baseline with ``fault_tolerant = false``);
 * ``"rudder"``: delta_R alone, T1 = T2 = 0 (mode "rudder"). With ``fault_tolerant = false`` this
   is the paper's conventional MPC: no fault response, no auxiliary thrusters (section 4.2: it
   "lacks a fault response strategy, preventing it from leveraging auxiliary thrusters"). It

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, Sequence
 
+from cosim.config.controllers import BASELINES, OURS
 from cosim.config.sweep_spec import AXES
 from cosim.studies.sweep.store import SweepResult
 
@@ -12,7 +13,6 @@ LOSS_TOL_DEG = 0.1
 """FTMPC counts as worse than a baseline in max deviation or |steady offset| by more than this [deg] ..."""
 LOSS_TOL_REL = 0.1
 """... and more than this fraction of the baseline's value (both must hold)."""
-BASELINES = ("mpc", "mpc_all", "bftc")
 TRIM_WINDOW_S = 2.0
 """The trim check takes the plant's surge speed as its mean over the run's last this many seconds [s]."""
 
@@ -53,7 +53,7 @@ def unrecovered_with_trim(df):
     return ok[~ok["recovered"].astype(bool) & (ok["m.trim_exists"] == True)]  # noqa: E712
 
 
-def losing_cells(df, ours: str = "ftmpc", baselines: Sequence[str] = BASELINES):
+def losing_cells(df, ours: str = OURS, baselines: Sequence[str] = BASELINES):
     """The cells (every axis but the controller; fault_info included) where ``ours`` is worse than a
     baseline run in the same cell: not recovered where the baseline recovered, or a max heading
     deviation or |steady offset| (against the fault-free twin) larger by more than ``LOSS_TOL_DEG``
@@ -102,7 +102,7 @@ def summary_text(result: SweepResult) -> str:
                                   "max_heading_error_deg": "median_max_dev_deg"})
         lines.append("fault effect against the fault-free twin: recovered = |psi - psi_twin| < 0.5 deg to the end")
         lines.append(agg.to_string(float_format=lambda x: f"{x:.3g}"))
-        if "ftmpc" in set(ok["controller"]) and set(BASELINES) & set(ok["controller"]):
+        if OURS in set(ok["controller"]) and set(BASELINES) & set(ok["controller"]):
             lost = losing_cells(df)
             if lost.empty:
                 lines.append("cells where FTMPC is worse than a baseline: none")
@@ -131,7 +131,7 @@ def trim_lines(ok) -> list[str]:
     per = {c: int((has["controller"] == c).sum()) for c in sorted(set(lost["controller"]))}
     lines = [f"unrecovered runs: {len(lost)}, with a trim within the actuator limits (checked on the plant): "
              + (", ".join(f"{c} {n}" for c, n in per.items()) if per else "none")]
-    defects = has[has["controller"] == "ftmpc"]
+    defects = has[has["controller"] == OURS]
     if defects.empty:
         lines.append("defects (FTMPC unrecovered although a trim exists): none")
     else:
