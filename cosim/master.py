@@ -3,7 +3,7 @@
 Runs a case (see :mod:`cosim.config.case`) once per compared controller and writes, atomically, into
 the output directory (default ``results/<case>/``): ``<controller>.csv`` (``time`` and every
 output of every FMU as ``<instance>.<variable>`` at every communication point, t = 0
-included), ``summary.json`` (:mod:`cosim.studies.metrics`) and the paper's figures (:mod:`cosim.studies.plots`).
+included), ``summary.json`` (:mod:`cosim.studies.analysis.metrics`) and the paper's figures (:mod:`cosim.studies.figures.plots`).
 Each controller's fault-free twin (:mod:`cosim.engine.twin`: the same system, fault events
 removed) is run too, into ``twin/<controller>.csv``, for the ``fault_effect`` metrics
 (``--no-twin`` skips it).

@@ -1,6 +1,6 @@
 """``python -m cosim.plot RESULTS_DIR SIGNAL [SIGNAL ...] [--out FILE] [--show]``: any signals of every
 controller in a results folder, one panel per signal, twins faint, units from the FMUs' model
-descriptions (the work is in :mod:`cosim.studies.signals`)."""
+descriptions (the work is in :mod:`cosim.studies.figures.signal_panels`)."""
 from __future__ import annotations
 
 import argparse
@@ -34,7 +34,7 @@ def _parser() -> argparse.ArgumentParser:
 @command(_parser)
 def main(args) -> int:
     """Command-line entry point (``main(argv=None)``); returns the exit status."""
-    from cosim.studies.signals import SignalError, read_results_folder, resolve_signals, signal_units, signals_figure
+    from cosim.studies.figures.signal_panels import SignalError, read_results_folder, resolve_signals, signal_units, signals_figure
 
     try:
         results = read_results_folder(args.results)

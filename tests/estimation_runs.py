@@ -1,7 +1,7 @@
 """Closed-loop runs of the real plant and the shipped FTMPC, replayed through the estimators.
 
 The estimators are not yet wired into the controller, so a run is simulated once (plant model
-stepped in Python, ``cosim.studies.closed_loop`` timing: the command computed at t_k acts over
+stepped in Python, ``cosim.studies.run.closed_loop`` timing: the command computed at t_k acts over
 [t_{k+1}, t_{k+2}]) and then fed sample by sample to an estimator exactly as the controller
 would: ``update`` with the measurement at t_k (nu and the rudder angle applied over
 [t_{k-1}, t_k]), then ``published`` with the command computed at t_k.
@@ -17,7 +17,7 @@ import pandas as pd
 
 from auv_model import TABLE1
 from cosim.config.fault import Fault
-from cosim.studies.closed_loop import run
+from cosim.studies.run.closed_loop import run
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.supervisor import Supervisor
 from auv_model.disturbance import EQ38, EQ40, SinusoidalDisturbance

@@ -6,8 +6,8 @@ import pandas as pd
 import pytest
 
 from cosim.config.fault import Fault, FaultTimeline
-from cosim.studies.alarms import false_alarms, onsets
-from cosim.studies.metrics import controller_metrics
+from cosim.studies.analysis.alarms import false_alarms, onsets
+from cosim.studies.analysis.metrics import controller_metrics
 
 H = 0.01
 T_F = 1.0

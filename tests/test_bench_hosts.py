@@ -1,10 +1,10 @@
-"""The benchmark's C-host timing (cosim.studies.c_host_speed) runs every FMU it names: a smoke test,
+"""The benchmark's C-host timing (cosim.studies.speed.c_host_speed) runs every FMU it names: a smoke test,
 no timing asserted (speed belongs to ``python -m cosim.bench``, which prints it)."""
 import numpy as np
 import pytest
 
 from cosim.fmus import native
-from cosim.studies import c_host_speed
+from cosim.studies.speed import c_host_speed
 
 
 @pytest.mark.skipif(native.c_compiler() is None, reason="no C compiler: the C host and the native plant are not built")

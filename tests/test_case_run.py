@@ -1,4 +1,4 @@
-"""The Python API of a run (cosim.studies.case_run.run_case): the master's results, no files."""
+"""The Python API of a run (cosim.studies.run.case_run.run_case): the master's results, no files."""
 import json
 
 import pandas as pd
@@ -6,7 +6,7 @@ import pytest
 
 from cosim.config.errors import CaseError
 from cosim.master import main
-from cosim.studies.case_run import run_case
+from cosim.studies.run.case_run import run_case
 
 pytestmark = pytest.mark.slow
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.studies import golden
-from cosim.studies.runs import run_case_into
+from cosim.studies.paper import golden
+from cosim.studies.run.results import run_case_into
 
 pytestmark = pytest.mark.slow
 # one xdist group per case, so that with ``--dist loadgroup`` each case runs once, on one worker

@@ -1,8 +1,8 @@
-"""``cosim.studies.compare_runs``: equal columns are the same, one changed value or row is a difference, the
+"""``cosim.studies.run.compare``: equal columns are the same, one changed value or row is a difference, the
 wall clock and columns only one side has are left out."""
 import pandas as pd
 
-from cosim.studies.compare_runs import main
+from cosim.studies.run.compare import main
 
 
 def _write(root, name, df):

@@ -1,10 +1,10 @@
-"""The ROC's per-run data (``cosim.studies.detector_roc``) on hand-made traces: a statistic crossing known
+"""The ROC's per-run data (``cosim.studies.analysis.detector_statistics``) on hand-made traces: a statistic crossing known
 thresholds at known times, in the run and its twin."""
 import numpy as np
 import pandas as pd
 
 from cosim.config.fault import Fault, FaultTimeline
-from cosim.studies.detector_roc import GRIDS, roc, run_statistics
+from cosim.studies.analysis.detector_statistics import GRIDS, roc, run_statistics
 
 STEP = 0.01
 

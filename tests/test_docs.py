@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from cosim.config.case import CASES_DIR, load_case
-from cosim.studies.case_reference import case_file_reference
+from cosim.studies.paper.case_reference import case_file_reference
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md"))

@@ -21,7 +21,7 @@ import numpy as np
 
 from auv_model.parameters import TABLE1
 from cosim.config.fault import Fault
-from cosim.studies.closed_loop import heading_error_deg, run
+from cosim.studies.run.closed_loop import heading_error_deg, run
 from fmu_controller.estimation.effectiveness import EffectivenessEstimatorSettings
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.supervisor import Supervisor

@@ -11,7 +11,7 @@ from cosim.config.case import load_case
 from cosim.config.errors import CaseError, ScenarioError
 from cosim.config.fault import Fault, FaultTimeline, faults_in_events
 from cosim.config.scenario import parse_scenario
-from cosim.studies import metrics
+from cosim.studies.analysis import metrics
 
 
 def case_copy(tmp_path, fault_block: str, stop: float = 10.0, scenario: dict | None = None):

@@ -11,8 +11,8 @@ from cosim.config.scenario import parse_scenario
 from cosim.engine.loop import run_system
 from cosim.hosting.instance import FmuError, FmuInstance
 from cosim.hosting.variables import coerce_value, describe
-from cosim.studies import metrics
-from cosim.studies.closed_loop import heading_error_deg, run
+from cosim.studies.analysis import metrics
+from cosim.studies.run.closed_loop import heading_error_deg, run
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.signals import STATUS_NOT_CONTROLLABLE, Measurement
 from fmu_common.faults import FaultState

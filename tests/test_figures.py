@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.studies import plots
-from cosim.studies.figure_style import balanced_wrap, controller_styles, robust_limits
+from cosim.studies.figures import plots
+from cosim.studies.figures.style import balanced_wrap, controller_styles, robust_limits
 
 T = np.round(np.arange(0, 1001) * 0.01, 10)
 FAULT = 2.0

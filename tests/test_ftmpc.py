@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 
 from auv_model import TABLE1, model
 from cosim.config.fault import Fault
-from cosim.studies.closed_loop import heading_error_deg, run
+from cosim.studies.run.closed_loop import heading_error_deg, run
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.mpc.lateral import HEALTHY_INPUTS
 from fmu_controller.signals import STATUS_FALLBACK, Measurement

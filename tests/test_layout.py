@@ -1,6 +1,7 @@
 """The package layout the README's "How it is built" promises: no import cycle, no private name
 imported from another module, commands flat in cosim/ and the jobs in its sub-packages, no package-level
-cycle, arrows between layers pointing down, no module over 500 lines, few modules flat in a package.
+cycle, arrows between layers pointing down, no module over 500 lines, no function over 100 lines, at most
+10 modules flat in any package.
 Each rule is also run once on a copy of the project with a violation injected, so it can fail."""
 import ast
 import shutil
@@ -50,7 +51,7 @@ def test_no_project_module_imports_a_private_name_of_another():
 
 def _targets(graph, module):
     """The project modules ``module`` imports ("from cosim.studies import metrics" imports the module
-    cosim.studies.metrics)."""
+    cosim.studies.analysis.metrics)."""
     out = set()
     for target, names in graph.get(module, ()):
         subs = [f"{target}.{n}" for n in names if f"{target}.{n}" in graph]
@@ -214,10 +215,30 @@ def _flat_modules(package: str, root: Path = ROOT) -> list[str]:
     return sorted(p.stem for p in (root / package.replace(".", "/")).glob("*.py") if p.stem != "__init__")
 
 
-@pytest.mark.parametrize("package", ["cosim", "fmu_controller"])
+@pytest.mark.parametrize("package", [p for p in _packages() if p])
 def test_at_most_ten_modules_flat_in_a_package(package):
     flat = _flat_modules(package)
     assert len(flat) <= MAX_FLAT, flat
+
+
+MAX_FUNCTION_LINES = 100
+
+
+def _long_functions(root: Path = ROOT) -> list[tuple[str, str, int]]:
+    """(path, function, lines) of every function or method of the project over MAX_FUNCTION_LINES lines."""
+    out = []
+    for package in PACKAGES:
+        for p in sorted((root / package).rglob("*.py")):
+            for node in ast.walk(ast.parse(p.read_text())):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    n = node.end_lineno - node.lineno + 1
+                    if n > MAX_FUNCTION_LINES:
+                        out.append((str(p.relative_to(root)), node.name, n))
+    return out
+
+
+def test_no_function_over_100_lines():
+    assert _long_functions() == []
 
 
 # ---------------------------------------------------------------- each rule can fail
@@ -238,7 +259,8 @@ def test_the_copy_obeys_every_rule_that_the_project_obeys(tmp_path):
     root = _copy(tmp_path)
     assert _imports(root) == GRAPH
     assert _long_modules(root) == _long_modules() and _not_commands(root) == _not_commands()
-    assert _flat_modules("fmu_controller", root) == _flat_modules("fmu_controller")
+    assert _long_functions(root) == _long_functions()
+    assert all(_flat_modules(p, root) == _flat_modules(p) for p in _packages() if p)
 
 
 def _graph_with(tmp_path: Path, files: dict[str, str]):
@@ -279,8 +301,11 @@ def test_each_import_rule_fails_on_an_injected_violation(tmp_path, files, rule):
     ({"fmu_common/inj.py": "x = 1\n" * (MAX_LINES + 1)}, _long_modules),
     ({f"fmu_controller/inj{i}.py": "" for i in range(3)},
      lambda root: len(_flat_modules("fmu_controller", root)) > MAX_FLAT),
+    ({f"cosim/studies/analysis/inj{i}.py": "" for i in range(MAX_FLAT)},
+     lambda root: any(len(_flat_modules(p, root)) > MAX_FLAT for p in _packages(root) if p)),
+    ({"fmu_common/inj.py": "def f():\n" + "    x = 1\n" * MAX_FUNCTION_LINES}, _long_functions),
     ({"cosim/inj.py": "x = 1\n"}, _not_commands),
-], ids=["long-module", "flat-modules", "non-command"])
+], ids=["long-module", "flat-modules", "flat-modules-in-a-sub-package", "long-function", "non-command"])
 def test_each_file_rule_fails_on_an_injected_violation(tmp_path, files, rule):
     root = _copy(tmp_path)
     assert not rule(root)

@@ -5,7 +5,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.studies import metrics, plots
+from cosim.studies.analysis import metrics
+
+from cosim.studies.figures import plots
 
 H = 0.01
 
@@ -137,7 +139,7 @@ def test_summary_timing_comes_from_the_run_and_is_null_for_another_engine():
     import pandas as pd
 
     from cosim.engine.loop import RunTiming
-    from cosim.studies.metrics import run_timing
+    from cosim.studies.analysis.metrics import run_timing
 
     df = pd.DataFrame({"time": [0.0, 0.01, 0.02]})
     assert run_timing(df) is None                      # e.g. libcosim's results

@@ -26,7 +26,7 @@ from cosim.engine.system import build_system
 from cosim.fmus import native
 from cosim.fmus.builder import ensure_built
 from cosim.hosting.instance import FmuError, FmuInstance
-from cosim.studies.c_host_speed import build_host, host_input
+from cosim.studies.speed.c_host_speed import build_host, host_input
 
 ROOT = Path(__file__).resolve().parent.parent
 HOST_C = ROOT / "docs" / "examples" / "native_plant_host.c"

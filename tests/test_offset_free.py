@@ -1,5 +1,5 @@
 """Offset-free (FT)MPC (MPCSettings.disturbance_estimation) and thruster fault detection in the
-supervisor (issue 12), in process through ``cosim.studies.closed_loop`` (the master's timing).
+supervisor (issue 12), in process through ``cosim.studies.run.closed_loop`` (the master's timing).
 
 Done-when figures: a constant unknown yaw moment of 3 N m (and 1 N of sway force) on top of
 eq. (38), the rudder stuck at 15 deg at 1.5 s: FTMPC's steady heading error (mean |e_psi| over
@@ -16,9 +16,9 @@ import pandas as pd
 import pytest
 
 from cosim.config.fault import Fault
-from cosim.studies.closed_loop import heading_error_deg, run
+from cosim.studies.run.closed_loop import heading_error_deg, run
 from auv_model import model
-from cosim.studies import metrics
+from cosim.studies.analysis import metrics
 from estimation_runs import EQ38, BiasedDisturbance, scaled_params
 from fmu_controller.mpc import tube_mpc as ftmpc_mod
 from fmu_controller.mpc.trim import steady_state_target

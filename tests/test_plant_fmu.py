@@ -252,7 +252,7 @@ def test_floor_slave_has_the_plants_inputs_and_outputs():
 
     from fmu_plant.auv_plant_slave import AUVPlant
 
-    path = Path(__file__).resolve().parent.parent / "cosim" / "studies" / "floor_slave.py"
+    path = Path(__file__).resolve().parent.parent / "cosim" / "studies" / "speed" / "floor_slave.py"
     spec = importlib.util.spec_from_file_location("floor_slave", path)
     floor_slave = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(floor_slave)

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from cosim.plot import main
-from cosim.studies.signals import read_results_folder, signal_units
+from cosim.studies.figures.signal_panels import read_results_folder, signal_units
 
 
 @pytest.fixture

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.studies.sea_acceptance import heading_std
+from cosim.studies.paper.sea_acceptance import heading_std
 from fmu_plant.sensors import CHANNELS, SensorChannel
 
 HEADING = CHANNELS[0]
@@ -29,7 +29,7 @@ def test_heading_std_is_the_rms_error_of_the_simulated_compass(bias_deg):
 
 def test_campaign_table_aggregates_per_controller_and_current():
     import pandas as pd
-    from cosim.studies.sea_acceptance import campaign_table
+    from cosim.studies.paper.sea_acceptance import campaign_table
     rows = [dict(controller="ftmpc", current_speed=0.0, ok=True, recovered=k < 3, **{
         "m.fault_effect.max_heading_deviation_deg": float(k), "m.heading_error_rms_deg": 10.0 + k,
         "m.detection_delay_s": 0.01 * (k + 1), "m.false_alarm": k == 0}) for k in range(4)]
@@ -45,7 +45,7 @@ def test_campaign_table_aggregates_per_controller_and_current():
 
 def test_base_case_is_found_from_the_spec_wherever_the_sweep_ran(tmp_path, monkeypatch):
     import json
-    from cosim.studies.sea_acceptance import base_case
+    from cosim.studies.paper.sea_acceptance import base_case
     (tmp_path / "sweep.json").write_text(json.dumps({"spec": "cosim/sweeps/monte_carlo_nobias.toml",
                                                      "base_case": "case1_sea_nobias"}))
     monkeypatch.chdir(tmp_path)                       # the relative spec path does not exist from here

@@ -10,8 +10,8 @@ from cosim.engine.loop import run_system
 from cosim.engine.system import validate_system
 from cosim.engine.twin import fault_free
 from cosim.hosting.variables import describe
-from cosim.studies import metrics
-from cosim.studies.alarms import false_alarms
+from cosim.studies.analysis import metrics
+from cosim.studies.analysis.alarms import false_alarms
 from cosim.config import sweep_spec
 from cosim.cli import sweep as command
 from cosim.studies.sweep import plan, runner, store

@@ -1,7 +1,7 @@
 """The master's first lines: per controller the fault effect, recovery and steady offset, and which did best;
 the table after them with the fault-effect rows first."""
-from cosim.studies.metrics import format_table
-from cosim.studies.verdict import rank, verdict_lines
+from cosim.studies.analysis.metrics import format_table
+from cosim.studies.analysis.verdict import rank, verdict_lines
 
 
 def _summary(**effects):

@@ -12,7 +12,7 @@ Keys (:func:`run_record`)::
     "parameters":     {controller: {instance: {"fmu": "FTMPC.fmu", "parameters": {name: value}}}}
 
 (the run's faults are summary.json's ``faults``, the fault timeline as data, written by
-:func:`cosim.studies.metrics.summarize` for every run, the Python API's included)
+:func:`cosim.studies.analysis.metrics.summarize` for every run, the Python API's included)
 
 The git revision is ``git rev-parse --short HEAD`` of the repository the running ``cosim`` package
 lies in (``-dirty`` when tracked files differ from it), None for an installed copy outside git.

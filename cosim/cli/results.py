@@ -9,8 +9,8 @@ from cosim.output.atomic import atomic_directory
 from cosim.cli.options import fail
 from cosim.cli.provenance import run_record
 from cosim.engine.loop import RunError
-from cosim.studies.case_run import run_case
-from cosim.studies.runs import write_case_run
+from cosim.studies.run.case_run import run_case
+from cosim.studies.run.results import write_case_run
 
 __all__ = ["write_runs"]
 
@@ -33,7 +33,7 @@ def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, ou
     Shared by ``python -m cosim.master`` and ``python -m cosim.libcosim``. Returns the exit status: 0, 1 on a failed run
     (an exception in ``failures``, or any other error, reported in one line), 130 on Ctrl-C.
     """
-    from cosim.studies import metrics
+    from cosim.studies.analysis import metrics
 
     show_bar = not quiet   # a bar on a terminal, a line every 10 % elsewhere (cosim.output.progress)
     suffix = f" ({engine})" if engine else ""
@@ -56,7 +56,7 @@ def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, ou
                 current = c if not what else f"{c}, fault-free twin"
                 return with_bar(run_one if not what else twin_one, c, what)
 
-            # the run itself is the Python API's (cosim.studies.case_run), with this command's engine and bars
+            # the run itself is the Python API's (cosim.studies.run.case_run), with this command's engine and bars
             run = run_case(case, chosen, fault_info=fault_info, coupling=coupling, twin=twin_one is not None,
                            runner=runner, engine=engine, systems={c: systems[c] for c in chosen})
             current = None
@@ -71,7 +71,7 @@ def write_runs(case, chosen: Sequence[str], systems: dict, run_one: Callable, ou
         where = f" [{current}]" if current else ""
         return fail(1, f"{case.name}{where}: {type(exc).__name__}: {exc}; no results written")
     if not quiet:
-        from cosim.studies.verdict import verdict_lines
+        from cosim.studies.analysis.verdict import verdict_lines
         scenario = getattr(case, "scenario", None)   # the fault, then the scenario file's events, in words
         fault = scenario.description if scenario is not None and scenario.description else None
         print("\n".join(verdict_lines(summary, fault)))

@@ -153,7 +153,7 @@ class FaultTimeline:
     What the plant is made to suffer and what a controller with ``fault_info = "oracle"`` is told
     come from here (:meth:`events`); so do the fault-free twin (:mod:`cosim.engine.twin`) and every
     metric that needs the truth: when the first fault starts, when and how each thruster was hit,
-    when the rudder stuck (:mod:`cosim.studies.metrics`). ``summary.json`` records it as data.
+    when the rudder stuck (:mod:`cosim.studies.analysis.metrics`). ``summary.json`` records it as data.
     """
 
     __slots__ = ("faults",)

@@ -3,7 +3,7 @@
 A *spec* (TOML, see ``cosim/sweeps/*.toml`` and docs/sweeps.md) names a base case and the
 parameters to vary. Each point of the sweep is one co-simulation through the FMUs, run by
 :func:`cosim.engine.loop.run_system` (the master's own loop) in a Dask worker, and summarised by
-:func:`cosim.studies.metrics.controller_metrics`.
+:func:`cosim.studies.analysis.metrics.controller_metrics`.
 
 Spec format::
 
@@ -103,7 +103,7 @@ RESULT_COLUMNS = ("key", "ok", "error", *AXES, "recovered", "recovery_time_s", "
                   "steady_offset_deg", "max_position_deviation_m", "controllable", "not_controllable_samples")
 """``recovered``, ``recovery_time_s``, ``max_heading_error_deg`` (max |psi - psi_twin|), ``steady_offset_deg`` and
 ``max_position_deviation_m`` are the run's fault effect against its fault-free twin
-(:func:`cosim.studies.metrics.fault_effect`); ``controllable`` is None for a controller it does not apply to."""
+(:func:`cosim.studies.analysis.metrics.fault_effect`); ``controllable`` is None for a controller it does not apply to."""
 
 
 # ====================================================================== the spec

@@ -162,11 +162,175 @@ def run_system(system: System, coupling: Optional[str] = None,
         return _run(system, coupling, on_log, progress, interrupt)
 
 
+@dataclass(frozen=True)
+class _Wiring:
+    """What feeds each instance: its connections, and the scenario's variables no connection drives."""
+
+    order: list[str]
+    """the instances in stepping order"""
+    out_names: dict[str, list[str]]
+    """each instance's outputs, in the order they are read and recorded"""
+    connected: dict[str, list[tuple[str, str, str]]]
+    """instance -> [(input, source instance, source output)]"""
+    events: list[Event]
+    """the scenario's events in the order they apply"""
+    base: dict[str, dict[str, Any]]
+    """instance -> {variable a scenario drives and no connection does: its base value}, set every step"""
+    init_only: dict[str, set[str]]
+    """of those, the fixed parameters: set once, before initialisation"""
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """One instance's inputs and outputs in the stepping loop, resolved once (value references, buffers)."""
+
+    sources: list[tuple[str, str, int]]
+    """(input, source instance, index in the source's outputs)"""
+    held: list[tuple[str, Any]]
+    """(input, base value) of the scenario-driven inputs no connection feeds"""
+    names: list[str]
+    """the inputs written each step, in the order of ``write``'s values"""
+    write: Callable[[list], None]
+    read: Callable[[], list]
+
+
+def _wiring(system: System, instances: dict[str, FmuInstance]) -> _Wiring:
+    h = system.step
+    order = [f.name for f in system.fmus]
+    connected: dict[str, list[tuple[str, str, str]]] = {n: [] for n in order}
+    for c in system.connections:
+        connected[c.dst].append((c.dst_var, c.src, c.src_var))
+    events = sorted(system.scenario.events if system.scenario else (), key=lambda e: (apply_step(e.time, h), e.index))
+    base: dict[str, dict[str, Any]] = {n: {} for n in order}
+    init_only: dict[str, set[str]] = {n: set() for n in order}
+    for e in events:
+        if any(e.variable == dst for dst, _, _ in connected[e.model]):
+            continue
+        var = instances[e.model].variables[e.variable]
+        params = system.fmu(e.model).parameters
+        base[e.model][e.variable] = params.get(e.variable, start_value(var))
+        if var.causality == "parameter" and var.variability != "tunable":
+            init_only[e.model].add(e.variable)
+    return _Wiring(order, {n: instances[n].names("output") for n in order}, connected, events, base, init_only)
+
+
+def _initialise(system: System, instances: dict[str, FmuInstance], w: _Wiring, modifiers: Modifiers,
+                where: dict) -> tuple[dict[str, dict[str, Any]], int]:
+    """FMI 2.0 initialisation of every instance in order, with the events due at n = 0 already in force.
+
+    Returns (every instance's outputs after it, the index of the first event not yet applied)."""
+    h = system.step
+    outputs: dict[str, dict[str, Any]] = {}
+
+    def inputs_of(name: str) -> dict[str, Any]:
+        values = {dst: modifiers.value(name, dst, outputs[src][src_var]) for dst, src, src_var in w.connected[name]}
+        for var, value in w.base[name].items():
+            if var not in w.init_only[name]:
+                values[var] = modifiers.value(name, var, value)
+        return values
+
+    def read(name: str) -> None:
+        where["instance"] = name
+        outputs[name] = instances[name].get(w.out_names[name])
+
+    k = 0
+    while k < len(w.events) and apply_step(w.events[k].time, h) == 0:
+        modifiers.apply(w.events[k])
+        k += 1
+    for name in w.order:
+        where["instance"] = name
+        instances[name].setup_experiment(0.0, system.stop_time)
+        params = dict(system.fmu(name).parameters)
+        params.update({v: modifiers.value(name, v, w.base[name][v]) for v in w.init_only[name]})
+        instances[name].set(params)
+    for name in w.order:
+        where["instance"] = name
+        instances[name].enter_initialization()
+    for name in w.order:
+        read(name)
+    for name in w.order:
+        where["instance"] = name
+        instances[name].set(inputs_of(name))
+    for name in w.order:
+        where["instance"] = name
+        instances[name].exit_initialization()
+    for name in w.order:
+        read(name)
+    return outputs, k
+
+
+def _plans(instances: dict[str, FmuInstance], w: _Wiring) -> dict[str, StepPlan]:
+    position = {n: {v: i for i, v in enumerate(w.out_names[n])} for n in w.order}
+    plans = {}
+    for name in w.order:
+        sources = [(dst, src, position[src][src_var]) for dst, src, src_var in w.connected[name]]
+        held = [(var, value) for var, value in w.base[name].items() if var not in w.init_only[name]]
+        names = [d for d, _, _ in sources] + [v for v, _ in held]
+        plans[name] = StepPlan(sources, held, names, instances[name].writer(names),
+                               instances[name].reader(w.out_names[name]))
+    return plans
+
+
+def _step_all(system: System, coupling: str, instances: dict[str, FmuInstance], w: _Wiring,
+              plans: dict[str, StepPlan], values: dict[str, list], modifiers: Modifiers, k: int, where: dict,
+              rows: list, progress, interrupt: DeferredInterrupt) -> dict[str, list[float]]:
+    """The stepping loop from t = 0 to the stop time: each step's events, inputs, doSteps and outputs
+    (``values``, appended to ``rows``). Returns each instance's doStep wall times [s]."""
+    h, order, events = system.step, w.order, w.events
+    active = modifiers.active
+    step_time: dict[str, list[float]] = {name: [] for name in order}
+    clock = time.perf_counter
+
+    def set_inputs(name: str) -> None:
+        plan = plans[name]
+        new = [values[src][i] for _, src, i in plan.sources] + [value for _, value in plan.held]
+        if active:
+            for j, var in enumerate(plan.names):
+                modifier = active.get((name, var))
+                if modifier is not None:
+                    new[j] = modifier[1] if modifier[0] == "override" else new[j] + modifier[1]
+        plan.write(new)
+
+    def step(name: str, t: float) -> None:
+        where["instance"] = name
+        t0 = clock()
+        instances[name].do_step(t, h)
+        step_time[name].append(clock() - t0)
+
+    for n in range(system.n_steps):
+        interrupt.check()
+        t = n * h
+        where["t"] = t
+        while k < len(events) and apply_step(events[k].time, h) <= n:
+            modifiers.apply(events[k])
+            k += 1
+        if coupling == "jacobi":
+            for name in order:
+                where["instance"] = name
+                set_inputs(name)
+            for name in order:
+                step(name, t)
+            for name in order:
+                where["instance"] = name
+                values[name] = plans[name].read()
+        else:
+            for name in order:
+                where["instance"] = name
+                set_inputs(name)
+                step(name, t)
+                values[name] = plans[name].read()
+        rows.append([(n + 1) * h] + [x for name in order for x in values[name]])
+        if progress is not None:
+            progress(1)
+    return step_time
+
+
 def _run(system: System, coupling: str, on_log, progress, interrupt: DeferredInterrupt):
+    """Instantiate, check, wire, initialise and step the system; its trace as a DataFrame (``attrs["run"]``:
+    its :class:`RunTiming`). An FMU's failure is a :class:`RunError` naming the instance and the time."""
     import pandas as pd
 
     begun = time.perf_counter()
-    h, n_steps = system.step, system.n_steps
     instances: dict[str, FmuInstance] = {}
     where = {"instance": None, "t": 0.0}
     try:
@@ -175,129 +339,19 @@ def _run(system: System, coupling: str, on_log, progress, interrupt: DeferredInt
             instances[f.name] = FmuInstance(f.fmu, f.name, on_log=on_log)
             interrupt.check()
         system = validate_system(system, {n: i.variables for n, i in instances.items()})
-        order = [f.name for f in system.fmus]
-        out_names = {n: instances[n].names("output") for n in order}
-        connected = {n: [] for n in order}
-        for c in system.connections:
-            connected[c.dst].append((c.dst_var, c.src, c.src_var))
-        events = sorted(system.scenario.events if system.scenario else (),
-                        key=lambda e: (apply_step(e.time, h), e.index))
-        # variables a scenario drives that no connection does: set from their base value each step
-        base: dict[str, dict[str, Any]] = {n: {} for n in order}
-        init_only: dict[str, set[str]] = {n: set() for n in order}
-        for e in events:
-            if any(e.variable == dst for dst, _, _ in connected[e.model]):
-                continue
-            var = instances[e.model].variables[e.variable]
-            params = system.fmu(e.model).parameters
-            base[e.model][e.variable] = params.get(e.variable, start_value(var))
-            if var.causality == "parameter" and var.variability != "tunable":
-                init_only[e.model].add(e.variable)
+        w = _wiring(system, instances)
         modifiers = Modifiers()
-        outputs: dict[str, dict[str, Any]] = {}
-
-        def inputs_of(name: str) -> dict[str, Any]:
-            values = {dst: modifiers.value(name, dst, outputs[src][src_var]) for dst, src, src_var in connected[name]}
-            for var, value in base[name].items():
-                if var not in init_only[name]:
-                    values[var] = modifiers.value(name, var, value)
-            return values
-
-        def read(name: str) -> None:
-            where["instance"] = name
-            outputs[name] = instances[name].get(out_names[name])
-
-        columns = ["time"] + [f"{n}.{v}" for n in order for v in out_names[n]]
-        rows: list[list[Any]] = []
-
-        def record(t: float) -> None:
-            rows.append([t] + [outputs[n][v] for n in order for v in out_names[n]])
-
-        # ---- initialisation (FMI 2.0 order), with the events due at n = 0 already in force
-        k = 0
-        while k < len(events) and apply_step(events[k].time, h) == 0:
-            modifiers.apply(events[k])
-            k += 1
-        for name in order:
-            where["instance"] = name
-            instances[name].setup_experiment(0.0, system.stop_time)
-            params = dict(system.fmu(name).parameters)
-            params.update({v: modifiers.value(name, v, base[name][v]) for v in init_only[name]})
-            instances[name].set(params)
-        for name in order:
-            where["instance"] = name
-            instances[name].enter_initialization()
-        for name in order:
-            read(name)
-        for name in order:
-            where["instance"] = name
-            instances[name].set(inputs_of(name))
-        for name in order:
-            where["instance"] = name
-            instances[name].exit_initialization()
-        for name in order:
-            read(name)
-        record(0.0)
-
-        # ---- stepping, on prepared readers and writers (value references and buffers resolved once)
+        outputs, k = _initialise(system, instances, w, modifiers, where)
+        rows: list[list[Any]] = [[0.0] + [outputs[n][v] for n in w.order for v in w.out_names[n]]]
         started = time.perf_counter()
-        position = {n: {v: i for i, v in enumerate(out_names[n])} for n in order}
-        values = {n: [outputs[n][v] for v in out_names[n]] for n in order}
-        plans = {}
-        for name in order:
-            sources = [(dst, src, position[src][src_var]) for dst, src, src_var in connected[name]]
-            held = [(var, value) for var, value in base[name].items() if var not in init_only[name]]
-            names = [d for d, _, _ in sources] + [v for v, _ in held]
-            plans[name] = (sources, held, names, instances[name].writer(names), instances[name].reader(out_names[name]))
-        active = modifiers.active
-        step_time = {name: [] for name in order}
-        clock = time.perf_counter
-
-        def set_inputs(name: str) -> None:
-            sources, held, names, write, _ = plans[name]
-            new = [values[src][i] for _, src, i in sources] + [value for _, value in held]
-            if active:
-                for j, var in enumerate(names):
-                    modifier = active.get((name, var))
-                    if modifier is not None:
-                        new[j] = modifier[1] if modifier[0] == "override" else new[j] + modifier[1]
-            write(new)
-
-        def step(name: str, t: float) -> None:
-            where["instance"] = name
-            t0 = clock()
-            instances[name].do_step(t, h)
-            step_time[name].append(clock() - t0)
-
-        for n in range(n_steps):
-            interrupt.check()
-            t = n * h
-            where["t"] = t
-            while k < len(events) and apply_step(events[k].time, h) <= n:
-                modifiers.apply(events[k])
-                k += 1
-            if coupling == "jacobi":
-                for name in order:
-                    where["instance"] = name
-                    set_inputs(name)
-                for name in order:
-                    step(name, t)
-                for name in order:
-                    where["instance"] = name
-                    values[name] = plans[name][4]()
-            else:
-                for name in order:
-                    where["instance"] = name
-                    set_inputs(name)
-                    step(name, t)
-                    values[name] = plans[name][4]()
-            rows.append([(n + 1) * h] + [x for name in order for x in values[name]])
-            if progress is not None:
-                progress(1)
+        plans = _plans(instances, w)
+        values = {n: [outputs[n][v] for v in w.out_names[n]] for n in w.order}
+        step_time = _step_all(system, coupling, instances, w, plans, values, modifiers, k, where, rows, progress,
+                              interrupt)
         loop_s = time.perf_counter() - started
-        df = pd.DataFrame(rows, columns=columns)
-        df.attrs["run"] = RunTiming(startup_s=started - begun, loop_s=loop_s, simulated_s=n_steps * h,
-                                    do_step_s={name: step_time[name] for name in order})
+        df = pd.DataFrame(rows, columns=["time"] + [f"{n}.{v}" for n in w.order for v in w.out_names[n]])
+        df.attrs["run"] = RunTiming(startup_s=started - begun, loop_s=loop_s, simulated_s=system.n_steps * system.step,
+                                    do_step_s={name: step_time[name] for name in w.order})
         return df
     except FmuError as exc:
         if interrupt.requested:   # a second Ctrl-C inside an FMU callback: an interrupt, not a failure

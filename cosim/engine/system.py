@@ -160,15 +160,30 @@ def validate_system(system: System, variables: Mapping[str, Mapping[str, Any]],
     Raises :class:`CaseError` listing every problem (``.problems``).
     """
     where = where or system.name
-    problems: list[str] = []
-
-    def problem(text: str) -> None:
-        if text not in problems:
-            problems.append(text)
-
+    problems = _Problems()
     missing = [f.name for f in system.fmus if f.name not in variables]
     if missing and not partial:
         raise CaseError(f"{where}: no variables known for instance(s) {missing}")
+    fmus, effective = _checked_parameters(system, variables, problems)
+    fed = _checked_connections(system, variables, partial, problems)
+    _check_inputs_fed(system, variables, partial, fed, problems)
+    scenario = _checked_scenario(system, variables, effective, problems)
+    if problems:
+        raise CaseError(problems_text(where, problems), [f"{where}: {p}" for p in problems])
+    return replace(system, fmus=tuple(fmus), scenario=scenario)
+
+
+class _Problems(list):
+    """The problems found so far, each once, in the order found."""
+
+    def __call__(self, text: str) -> None:
+        if text not in self:
+            self.append(text)
+
+
+def _checked_parameters(system: System, variables, problem: _Problems):
+    """Every instance's parameters checked and converted to its variables' types: (the FMUs with them,
+    {instance: every parameter at its effective value})."""
     fmus, effective = [], {}
     for f in system.fmus:
         if f.name not in variables:
@@ -201,6 +216,11 @@ def validate_system(system: System, variables: Mapping[str, Mapping[str, Any]],
         fmus.append(replace(f, parameters=params))
         effective[f.name] = {**{n: start_value(v) for n, v in model_vars.items() if v.causality == "parameter"},
                              **params}
+    return fmus, effective
+
+
+def _checked_connections(system: System, variables, partial: bool, problem: _Problems) -> dict:
+    """Every connection's ends, types and uniqueness checked; {(instance, input): the connection feeding it}."""
     seen: dict[tuple[str, str], Connection] = {}
     for i, c in enumerate(system.connections):
         at = f"connections[{i}] {str(c)!r}"
@@ -225,6 +245,11 @@ def validate_system(system: System, variables: Mapping[str, Mapping[str, Any]],
         if key in seen:
             problem(f"{at}: {c.dst}.{c.dst_var} is already connected by {str(seen[key])!r}")
         seen[key] = c
+    return seen
+
+
+def _check_inputs_fed(system: System, variables, partial: bool, seen: dict, problem: _Problems) -> None:
+    """``inputs_at_start`` names inputs, and every required input is fed (a connection, or kept on purpose)."""
     for name in system.inputs_at_start:
         inst, _, var = name.partition(".")
         if inst in variables and (var not in variables[inst] or variables[inst][var].causality != "input"):
@@ -238,24 +263,27 @@ def validate_system(system: System, variables: Mapping[str, Mapping[str, Any]],
                 problem(f"connections: {f.name}.{var} ({f.fmu.name}) is a required input and no connection feeds "
                         f"it; connect it, or keep it at its start value on purpose with "
                         f"inputs_at_start = [\"{f.name}.{var}\"]")
+
+
+def _checked_scenario(system: System, variables, effective: dict, problem: _Problems):
+    """The scenario validated against the FMUs, each event also within its instance's effective bounds."""
     scenario = system.scenario
-    if scenario is not None:
-        skip = tuple(f.name for f in system.fmus if f.name not in variables)
-        generated = system.faults.event_keys(PLANT, CONTROLLER_INSTANCE)
-        try:
-            scenario = validate_scenario(scenario, variables, system.stop_time, system.step, skip_models=skip,
-                                         label=lambda e: _event_label(e, generated, scenario.name))
-        except ConfigError as exc:
-            for p in exc.problems:
-                problem(p)
-        else:
-            for e in scenario.events:
-                bounded = _bounded_problem(e, variables, effective, system, generated, scenario.name)
-                if bounded:
-                    problem(bounded)
-    if problems:
-        raise CaseError(problems_text(where, problems), [f"{where}: {p}" for p in problems])
-    return replace(system, fmus=tuple(fmus), scenario=scenario)
+    if scenario is None:
+        return None
+    skip = tuple(f.name for f in system.fmus if f.name not in variables)
+    generated = system.faults.event_keys(PLANT, CONTROLLER_INSTANCE)
+    try:
+        scenario = validate_scenario(scenario, variables, system.stop_time, system.step, skip_models=skip,
+                                     label=lambda e: _event_label(e, generated, scenario.name))
+    except ConfigError as exc:
+        for p in exc.problems:
+            problem(p)
+    else:
+        for e in scenario.events:
+            bounded = _bounded_problem(e, variables, effective, system, generated, scenario.name)
+            if bounded:
+                problem(bounded)
+    return scenario
 
 
 def _event_label(e, generated: set, scenario_name: str) -> str:

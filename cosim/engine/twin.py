@@ -2,7 +2,7 @@
 
 A fault's effect on a controller is what its run does differently from this twin (same
 controller, same disturbance, same reference), so reference steps and the disturbance's own
-wander cancel and only the fault remains (:func:`cosim.studies.metrics.fault_effect`).
+wander cancel and only the fault remains (:func:`cosim.studies.analysis.metrics.fault_effect`).
 
 The twin drops exactly the events of the system's fault timeline (``System.faults``: the plant's
 fault events and the controllers' oracle events it generates); every other event (a sensor bias, a

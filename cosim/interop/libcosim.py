@@ -7,7 +7,7 @@ loads them with libcosimpy (``CosimExecution.from_ssp_file``, a scenario manager
 output directory (default ``results/<case>-libcosim/``) the same files as ``python -m
 cosim.master``: ``<controller>.csv`` with ``time`` and every output of every FMU as
 ``<instance>.<variable>`` at every communication point (t = 0 included), ``summary.json`` and the
-figures, so :mod:`cosim.studies.metrics` and :mod:`cosim.studies.plots` read either engine's results.
+figures, so :mod:`cosim.studies.analysis.metrics` and :mod:`cosim.studies.figures.plots` read either engine's results.
 
 What libcosim does (its fixed-step algorithm, libcosim 0.11): the FMUs are stepped in parallel
 from the outputs of the previous communication point, which is the master's ``jacobi``

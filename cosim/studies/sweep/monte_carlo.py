@@ -3,7 +3,7 @@
 A *cell* is one setting of every axis but ``seed`` (so the controller and the fault information mode
 are part of it); its runs are the seeds. :func:`aggregate` gives one row per cell with ``runs``,
 ``failed`` and ``success_fraction`` (the fraction of the cell's runs that ran and recovered:
-|psi - psi_twin| < 0.5 deg to the end, :func:`cosim.studies.metrics.fault_effect`; a failed run counts
+|psi - psi_twin| < 0.5 deg to the end, :func:`cosim.studies.analysis.metrics.fault_effect`; a failed run counts
 as no success), and per metric of :data:`METRICS` its ``median``, ``p95`` and ``max`` over the runs
 that have a value (None: never, e.g. no detection, is left out of them and counted in ``<metric>.never``).
 Boolean metrics (``false_alarm``) give the fraction of runs where they are true.

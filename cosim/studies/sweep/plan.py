@@ -161,7 +161,7 @@ def make_case(case: Case, run: Mapping[str, Any]) -> Case:
 
 def make_system(case: Case, run: Mapping[str, Any]) -> tuple[System, Optional[float]]:
     """The system the master runs for ``run`` and the fault time its metrics use."""
-    from cosim.studies import metrics
+    from cosim.studies.analysis import metrics
 
     c = make_case(case, run)
     system = build_system(c, run["controller"], {"fault_info": run["fault_info"]}, coupling=run["coupling"],

@@ -3,7 +3,7 @@
 the continuous deviations they hide.
 
 Both maps measure the fault's effect against the run's fault-free twin (``fault_effect`` of
-:mod:`cosim.studies.metrics`), so reference steps do not enter them.
+:mod:`cosim.studies.analysis.metrics`), so reference steps do not enter them.
 
 * ``heatmap_recovery_time_<fault_type>.png`` and ``heatmap_max_heading_error_<fault_type>.png``:
   x = the stuck angle alpha [deg] (rudder-stuck faults) or the thruster effectiveness
@@ -47,7 +47,7 @@ NO_SPREAD = 1e-9
 
 def _wrap(text: str, width: int) -> str:
     """Each line of ``text`` wrapped into balanced lines of at most ``width`` characters."""
-    from cosim.studies.figure_style import balanced_wrap
+    from cosim.studies.figures.style import balanced_wrap
     return "\n".join(balanced_wrap(line, width) for line in text.splitlines())
 
 
@@ -132,7 +132,7 @@ def _heatmap(plt, df, xcol, metric, label, title, path, recovery):
 def _recovered(plt, df, path, title):
     """Per fault type: the recovered fraction (bars) and, beside it, every run's max |psi - psi_twin|
     and |steady offset| (log scale, the recovery band drawn), per controller and fault-information mode."""
-    from cosim.studies.metrics import RECOVERY_BAND_DEG
+    from cosim.studies.analysis.metrics import RECOVERY_BAND_DEG
 
     types = sorted(df["fault_type"].astype(str).unique())
     controllers = sorted(df["controller"].unique())

@@ -34,8 +34,8 @@ def run_point(run: Mapping[str, Any], system: System, fault_t: Optional[float],
     from cosim.engine.loop import run_system
     from cosim.engine.system import validate_system
     from cosim.hosting.variables import describe
-    from cosim.studies import metrics
-    from cosim.studies.alarms import false_alarms
+    from cosim.studies.analysis import metrics
+    from cosim.studies.analysis.alarms import false_alarms
     from cosim.engine.twin import fault_free
     start = time.perf_counter()
     record: dict[str, Any] = {**run, "ok": False, "error": None, "metrics": {}}
@@ -56,7 +56,7 @@ def run_point(run: Mapping[str, Any], system: System, fault_t: Optional[float],
         record.update(ok=True, metrics=m)
         if any(np.any(df[c].to_numpy(float) != 0) for c in ("controller.rudder_cusum", "controller.T1_glr",
                                                              "controller.T2_glr") if c in df.columns):
-            from cosim.studies.detector_roc import run_statistics   # the ROC's data (noisy sensors only: 0 otherwise)
+            from cosim.studies.analysis.detector_statistics import run_statistics   # the ROC's data (noisy sensors only: 0 otherwise)
             record["detector_statistics"] = run_statistics(df, twin, system.faults, system.step)
         if keep_trace:
             record["trace"] = df

@@ -86,30 +86,13 @@ def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, 
             start = time.perf_counter()
             futures = [client.submit(dask_task, r, *systems[r["key"]], plugin.name, keep_traces,
                                      key=f"sweep-run-{r['key']}-{plugin.digest}", pure=False) for r in todo]
-            run_of = {fut.key: r for fut, r in zip(futures, todo)}
             bar = None
             if progress:   # a bar on a terminal, a line every 10 % elsewhere
                 from cosim.output.progress import progress as make_progress
                 bar = make_progress(len(runs), f"sweep {spec.name}", unit="runs", initial=len(done))
             try:
-                for fut in completed(client, futures, worker_timeout, stall_timeout):
-                    try:
-                        record = fut.result()
-                    except Exception as exc:  # noqa: BLE001 - the task itself died (e.g. the worker was lost)
-                        run = run_of[fut.key]
-                        record = {**run, "ok": False, "error": f"{type(exc).__name__}: {exc}", "metrics": {},
-                                  "elapsed_s": None}
-                    record = store_record(out_dir, record)
-                    done[record["key"]] = record
-                    if not record["ok"]:
-                        msg = f"run {record['key']} failed: {record['error']}"
-                        if bar is not None:
-                            from tqdm import tqdm as _t
-                            _t.write(msg, file=sys.stderr)
-                        else:
-                            say(msg)
-                    if bar is not None:
-                        bar.update(1)
+                _gather(client, futures, dict(zip((f.key for f in futures), todo)), out_dir, done, bar, say,
+                        worker_timeout, stall_timeout)
             finally:
                 if bar is not None:
                     bar.close()
@@ -123,6 +106,34 @@ def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, 
             if own_cluster is not None:
                 own_cluster.__exit__(None, None, None)
 
+    return _write_outputs(spec, runs, len(todo), done, out_dir, elapsed, n_workers_used, plots)
+
+
+def _gather(client, futures, run_of: dict, out_dir: Path, done: dict, bar, say, worker_timeout: float,
+            stall_timeout: Optional[float]) -> None:
+    """Store each run's record as its future completes (a task that died is a failed record), into ``done``."""
+    for fut in completed(client, futures, worker_timeout, stall_timeout):
+        try:
+            record = fut.result()
+        except Exception as exc:  # noqa: BLE001 - the task itself died (e.g. the worker was lost)
+            run = run_of[fut.key]
+            record = {**run, "ok": False, "error": f"{type(exc).__name__}: {exc}", "metrics": {}, "elapsed_s": None}
+        record = store_record(out_dir, record)
+        done[record["key"]] = record
+        if not record["ok"]:
+            msg = f"run {record['key']} failed: {record['error']}"
+            if bar is not None:
+                from tqdm import tqdm as _t
+                _t.write(msg, file=sys.stderr)
+            else:
+                say(msg)
+        if bar is not None:
+            bar.update(1)
+
+
+def _write_outputs(spec: Spec, runs: list, submitted: int, done: dict, out_dir: Path, elapsed: float,
+                   n_workers_used: Optional[int], plots: bool) -> SweepResult:
+    """The sweep's table (and Monte Carlo aggregate), ``sweep.json`` and figures from every stored record."""
     records = [done[r["key"]] for r in runs if r["key"] in done]
     df = results_table(records)
     table_path = write_table(df, out_dir)
@@ -131,7 +142,7 @@ def run_sweep(spec: Spec | str | Path, out_dir: Optional[Path | str] = None, *, 
         from cosim.output.atomic import atomic_write
         agg = monte_carlo.aggregate(df)
         atomic_write(out_dir / "monte_carlo.csv", lambda tmp: agg.to_csv(tmp, index=False))
-    result = SweepResult(df, len(todo), len(runs) - len(todo), int((~df["ok"].astype(bool)).sum()) if len(df) else 0,
+    result = SweepResult(df, submitted, len(runs) - submitted, int((~df["ok"].astype(bool)).sum()) if len(df) else 0,
                          elapsed, out_dir, table_path)
     write_json(out_dir / "sweep.json", clean({
         "spec": str(spec.path) if spec.path else None, "description": spec.description, "base_case": spec.case.name,

@@ -7,7 +7,7 @@ Definitions (SI and radians inside, degrees only in the reported names ending in
   the scenario injects a fault into the plant (any fault input of ``fmu_common.faults``: a rudder
   stuck, a thruster's effectiveness below 1; t = 0 when the scenario has no fault);
 * heading error RMS (``heading_error_rms_deg``): sqrt(mean(e_psi^2)) over the samples after the fault;
-* false alarms (``false_alarm``, ``false_alarms_per_hour``): :mod:`cosim.studies.alarms`;
+* false alarms (``false_alarm``, ``false_alarms_per_hour``): :mod:`cosim.studies.analysis.alarms`;
 * settling time: time after the fault until |e_psi| stays within 1 deg to the end of the run
   (None if it is outside the band at the last sample);
 * steady value: mean over the last 10 % of the samples;
@@ -254,7 +254,7 @@ def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupli
     ``twins``: {controller: DataFrame of its fault-free twin}; each controller with a twin gets
     ``fault_effect`` (:func:`fault_effect`), the others ``fault_effect = None``.
     """
-    from cosim.studies import alarms
+    from cosim.studies.analysis import alarms
 
     twins = twins or {}
 

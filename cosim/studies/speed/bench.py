@@ -3,13 +3,13 @@
 Prints, from one run on this machine (with its load average, core count and Python):
 
 1. **The pythonfmu floor**: a do-nothing FMU with the plant's ports (``PlantFloor.fmu``,
-   :mod:`cosim.studies.floor_slave`, built here), stepped through fmpy as a master steps the
+   :mod:`cosim.studies.speed.floor_slave`, built here), stepped through fmpy as a master steps the
    plant: set 4 inputs, doStep, get 10 outputs. Its cycle is the floor of this technology; its
    doStep alone the floor of a doStep. ``AUVPlant.fmu`` is stepped the same way in alternating
-   blocks (:mod:`cosim.studies.plant_speed`), so the plant's ratio is of one run and one load;
+   blocks (:mod:`cosim.studies.speed.plant_speed`), so the plant's ratio is of one run and one load;
    so is ``AUVPlantNative.fmu`` (the plant in C, :mod:`cosim.fmus.native`) when a C compiler is there;
    ``pythonfmu`` is the floor with pythonfmu's own binary. With a C compiler the four are timed
-   again in the example C host (:mod:`cosim.studies.c_host_speed`), where no fmpy wrapper is paid.
+   again in the example C host (:mod:`cosim.studies.speed.c_host_speed`), where no fmpy wrapper is paid.
 2. **Per-FMU doStep in the co-simulation**: case 1 (disturbance eq. 38, rudder stuck at 15 deg at
    1.5 s, oracle fault information) through the master with each controller (BFTC added to the
    case's three), the MPCs at the bench's largest horizon, after one short warm-up run: median and p99 of every instance's doStep (plant, guidance,
@@ -18,7 +18,7 @@ Prints, from one run on this machine (with its load average, core count and Pyth
    with a C compiler, the FTMPC run again with ``AUVPlantNative.fmu`` as the plant (``ftmpc/C``).
 3. **FTMPC against IPOPT** on the same optimal control problem (the paper's law, without the
    disturbance estimate), per horizon, in closed loop
-   in-process (:mod:`cosim.studies.closed_loop`, :mod:`cosim.studies.ipopt_reference`): median,
+   in-process (:mod:`cosim.studies.run.closed_loop`, :mod:`cosim.studies.speed.ipopt_reference`): median,
    p99 and max wall time per iteration, the speed-up, and the largest heading difference.
 
 Timing is wall time: run it on an idle machine and compare ratios within one run.
@@ -37,8 +37,8 @@ import numpy as np
 from cosim.config.fault import Fault
 
 from cosim.config.controllers import CONTROLLERS, REGISTRY
-from cosim.studies.closed_loop import run
-from cosim.studies.ipopt_reference import IpoptTubeMPC
+from cosim.studies.run.closed_loop import run
+from cosim.studies.speed.ipopt_reference import IpoptTubeMPC
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.supervisor import Supervisor
 from auv_model.disturbance import EQ38
@@ -61,7 +61,7 @@ def stats_ms(seconds) -> tuple[float, float, float]:
 # ---------------------------------------------------------------------- 1. the floor
 def floor_section(steps: int, rounds: int) -> tuple[list[str], float, float]:
     """Lines, the floor's cycle median and doStep median [s]."""
-    from cosim.studies import plant_speed
+    from cosim.studies.speed import plant_speed
 
     times = plant_speed.measure(plant_speed.build_both(), steps=steps, rounds=rounds)
     cycle, do_step = (float(np.median(times["floor"][:, k])) for k in (0, 1))
@@ -81,8 +81,8 @@ def floor_section(steps: int, rounds: int) -> tuple[list[str], float, float]:
 
 
 def c_host_lines(steps: int, rounds: int) -> list[str]:
-    """The same cycle in the example C host, no Python host around the FMUs (cosim.studies.c_host_speed)."""
-    from cosim.studies import c_host_speed
+    """The same cycle in the example C host, no Python host around the FMUs (cosim.studies.speed.c_host_speed)."""
+    from cosim.studies.speed import c_host_speed
 
     try:
         times = c_host_speed.measure(steps=steps, rounds=rounds)

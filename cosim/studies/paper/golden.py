@@ -70,7 +70,7 @@ def compare(case: str, traces: dict[str, pd.DataFrame]) -> list[str]:
 
 
 def main(argv=None) -> int:
-    from cosim.studies.case_run import run_case
+    from cosim.studies.run.case_run import run_case
     parser = argparse.ArgumentParser(prog="python -m cosim.golden", description=__doc__.splitlines()[0],
                                      epilog="Takes minutes: runs every chosen case through the master (about a "
                                             "minute a case on a 2-core machine) unless --from DIR; --update "
@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     failed = 0
     for case in args.cases:
         if args.source is not None:
-            from cosim.studies.runs import read_results
+            from cosim.studies.run.results import read_results
             res = read_results(case, args.source / case)
         else:
             res = run_case(case, twin=False)

@@ -1,6 +1,6 @@
 """A case run as files in a folder, and read back (for reports, golden tables and tests).
 
-:func:`run_case_into` runs a case through the Python API (:func:`cosim.studies.case_run.run_case`) and
+:func:`run_case_into` runs a case through the Python API (:func:`cosim.studies.run.case_run.run_case`) and
 writes what the master writes: ``<controller>.csv``, ``twin/<controller>.csv``, ``summary.json`` and,
 with ``plots``, the figures. :func:`read_results` reads such a folder.
 """
@@ -13,7 +13,7 @@ from typing import Optional, Sequence
 
 import pandas as pd
 
-from cosim.studies.case_run import CaseRun, run_case
+from cosim.studies.run.case_run import CaseRun, run_case
 
 __all__ = ["CaseResults", "run_case_into", "write_case_run", "read_results"]
 
@@ -31,7 +31,7 @@ class CaseResults:
 def write_case_run(run: CaseRun, folder: Path, plots: bool = False, title_suffix: str = "") -> None:
     """Write ``run`` into ``folder``: the master's files (the folder is made; files in it are replaced).
     ``title_suffix`` follows the case name in the figures' titles (e.g. the engine)."""
-    from cosim.studies import metrics
+    from cosim.studies.analysis import metrics
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -43,7 +43,7 @@ def write_case_run(run: CaseRun, folder: Path, plots: bool = False, title_suffix
             twin.to_csv(folder / "twin" / f"{c}.csv", index=False)
     (folder / "summary.json").write_text(json.dumps(run.summary, indent=2, allow_nan=False) + "\n")
     if plots:
-        from cosim.studies import plots as figures
+        from cosim.studies.figures import plots as figures
         case = run.case
         figures.make_figures(run.traces, folder, fault_time=metrics.fault_time(case),
                              labels={c: case.controllers[c].label for c in run.traces}, twins=run.twins,

@@ -14,7 +14,7 @@ Files (paper figure numbers per case come from the case's ``[figures]`` table):
 
 Reading them: every controller keeps one colour, line style and width in every figure, drawn in
 an order that puts FTMPC on top and the widest line at the bottom, so two traces that coincide
-show as a thin line inside a wider band (:mod:`cosim.studies.figure_style`). Each axis is scaled
+show as a thin line inside a wider band (:mod:`cosim.studies.figures.style`). Each axis is scaled
 to the controllers that stay near the others; one that diverges (the paper's MPC) is clipped,
 with a triangle where it leaves the axis and a note of the value it reached. The fault is a
 dashed grey line (a black cross on the trajectories), as in the legend; each twin is dotted in
@@ -29,7 +29,7 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from cosim.studies.figure_style import (TWIN_STYLE, balanced_wrap, controller_styles, draw_order, note_off_scale,
+from cosim.studies.figures.style import (TWIN_STYLE, balanced_wrap, controller_styles, draw_order, note_off_scale,
                                         robust_limits)
 
 __all__ = ["make_figures", "block_means", "BLOCK", "heading_figure", "trajectory_figure", "errors_figure",
@@ -176,7 +176,7 @@ def heading_figure(results, fault_time=None, labels=None, figures=None, twins=No
     """
     if not _has(results, "plant.psi"):
         return None
-    from cosim.studies.metrics import RECOVERY_BAND_DEG, fault_effect
+    from cosim.studies.analysis.metrics import RECOVERY_BAND_DEG, fault_effect
 
     plt = _plt()
     labels, figures, twins = labels or {}, figures or {}, twins or {}
@@ -235,7 +235,7 @@ def errors_figure(results, fault_time=None, labels=None, figures=None, styles=No
     """Position error and heading error per controller; None when no run has either."""
     if not (_has(results, "guidance.position_error") or _has(results, "plant.psi", "guidance.psi_ref")):
         return None
-    from cosim.studies.metrics import ssa
+    from cosim.studies.analysis.metrics import ssa
 
     plt = _plt()
     labels, figures = labels or {}, figures or {}
@@ -315,7 +315,7 @@ def solve_time_figure(results, fault_time=None, labels=None, figures=None, style
 def diverging(results, twins, fault_time) -> Optional[list[str]]:
     """The controllers whose heading did not recover from the fault (``fault_effect.recovery_time_s``
     None against their twin), or None when there are no twins to tell."""
-    from cosim.studies.metrics import fault_effect
+    from cosim.studies.analysis.metrics import fault_effect
 
     twins = twins or {}
     if not any(n in twins for n in results):

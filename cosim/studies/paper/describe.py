@@ -1,7 +1,7 @@
 """Print the model parameters and the FTMPC tube of each case as Markdown: ``python -m cosim.describe``.
 
 ``python -m cosim.describe case-file --out docs/case_file.md`` writes the case-file reference
-(:mod:`cosim.studies.case_reference`).
+(:mod:`cosim.studies.paper.case_reference`).
 
 The tables in docs/model.md and docs/ftmpc.md, and docs/bftc.md and docs/guidance.md (the
 modules' docstrings, ``describe bftc`` / ``describe guidance``), are this command's output, so
@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, metavar="FILE", help="write the Markdown into FILE (case-file only)")
     args = parser.parse_args(argv)
     if args.what == "case-file":
-        from cosim.studies.case_reference import case_file_reference
+        from cosim.studies.paper.case_reference import case_file_reference
         text = case_file_reference()
         if args.out is None:
             print(text, end="")

@@ -3,7 +3,7 @@
 A results folder is what ``python -m cosim.master`` (or ``cosim.libcosim``) writes: ``<controller>.csv``
 with ``time`` and ``<instance>.<variable>`` columns, the fault-free twins in ``twin/`` and
 ``summary.json``. Every controller's trace of a signal is drawn in the same panel in its case
-colours and styles (:mod:`cosim.studies.figure_style`), its twin faintly dotted under it. A signal is
+colours and styles (:mod:`cosim.studies.figures.style`), its twin faintly dotted under it. A signal is
 named as its column (``plant.psi``) or by the variable alone when one instance has it (``psi``).
 
 Units come from the FMUs' model descriptions (fmpy's ``read_model_description``): the case file
@@ -155,7 +155,7 @@ def signal_units(results: Results, signals: Sequence[str]) -> dict[str, Optional
 def signals_figure(results: Results, signals: Sequence[str], units: Optional[Mapping[str, Optional[str]]] = None,
                    title: Optional[str] = None):
     """A matplotlib Figure with one panel per signal, every controller in it, twins faint."""
-    from cosim.studies.figure_style import TWIN_STYLE, balanced_wrap, controller_styles, draw_order
+    from cosim.studies.figures.style import TWIN_STYLE, balanced_wrap, controller_styles, draw_order
     import matplotlib
     if not matplotlib.get_backend().lower().startswith(("qt", "tk", "gtk", "wx", "macosx")):
         matplotlib.use("Agg")

@@ -23,7 +23,7 @@ import pandas as pd
 from auv_model import TABLE1
 from cosim import ROOT
 from cosim.config.controllers import ALL_ACTUATOR_MPC
-from cosim.studies.runs import CaseResults, read_results, run_case_into
+from cosim.studies.run.results import CaseResults, read_results, run_case_into
 from fmu_controller.mpc.lateral import steady_surge_speed
 
 REPORT = ROOT / "docs" / "reproduction.md"
@@ -284,9 +284,9 @@ thrust figure implies (see the arithmetic), 5 is beyond what the thrusters can b
 
 
 def rudder_sensitivity() -> str:
-    """Case 1 (detect) with stronger rudders, in-process (cosim.studies.closed_loop, the same code as the FMUs)."""
+    """Case 1 (detect) with stronger rudders, in-process (cosim.studies.run.closed_loop, the same code as the FMUs)."""
     from cosim.config.fault import Fault
-    from cosim.studies.closed_loop import heading_error_deg, run
+    from cosim.studies.run.closed_loop import heading_error_deg, run
     from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
     from fmu_controller.supervisor import Supervisor
     from auv_model.disturbance import EQ38 as eq38
@@ -372,7 +372,7 @@ paper's), each against its own fault-free twin.
     parts.append("""## Sensitivity: a stronger rudder (not the paper's model)
 
 The size of the fault's effect hangs on the rudder coefficients the paper omits. Case 1 with
-`fault_info = detect`, Y_uud and N_uud scaled together (run in-process by `cosim.studies.closed_loop`
+`fault_info = detect`, Y_uud and N_uud scaled together (run in-process by `cosim.studies.run.closed_loop`
 with the same code the FMUs bundle; the controller's model is given the same parameters):
 
 """ + rudder_sensitivity() + """

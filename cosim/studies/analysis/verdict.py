@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Optional
 
-from cosim.studies.metrics import RECOVERY_BAND_DEG, STEADY_WINDOW_S
+from cosim.studies.analysis.metrics import RECOVERY_BAND_DEG, STEADY_WINDOW_S
 
 __all__ = ["rank", "verdict_lines"]
 
@@ -57,7 +57,7 @@ def _decided_by(effects: list[Mapping[str, Any]]) -> str:
 
 
 def verdict_lines(summary: Mapping[str, Any], fault: Optional[str] = None) -> list[str]:
-    """The verdict of a summary.json (:func:`cosim.studies.metrics.summarize`), one line per controller.
+    """The verdict of a summary.json (:func:`cosim.studies.analysis.metrics.summarize`), one line per controller.
 
     ``fault``: the fault in words (:meth:`cosim.config.fault.Fault.describe`); by default its time."""
     controllers = summary["controllers"]

@@ -2,7 +2,7 @@
 
 It is the cost floor of the technology for the plant: what pythonfmu and the host spend on
 setting the inputs, calling doStep and getting the outputs when the model costs nothing.
-:mod:`cosim.studies.plant_speed` builds it and times it beside ``AUVPlant.fmu``.
+:mod:`cosim.studies.speed.plant_speed` builds it and times it beside ``AUVPlant.fmu``.
 
 Inputs and outputs have AUVPlant's names, types and start values (parameters are left out:
 they are set once, not per step; the fault inputs from the fault table, ``fmu_common.faults``). A

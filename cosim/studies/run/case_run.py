@@ -1,7 +1,7 @@
 """The Python API of a run: :func:`run_case` runs a case's controllers (and their fault-free twins)
 and returns the traces and the summary, writing nothing.
 
-    from cosim.studies.case_run import run_case
+    from cosim.studies.run.case_run import run_case
     run = run_case("case1", controllers=["ftmpc"], fault_info="oracle")
     run.traces["ftmpc"]["plant.psi"]          # a pandas DataFrame per controller
     run.summary["controllers"]["ftmpc"]["fault_effect"]
@@ -64,7 +64,7 @@ def run_case(case: Case | str | Path, controllers: Optional[Sequence[str]] = Non
     Raises :class:`cosim.config.errors.ConfigError` listing every problem of the case before anything
     runs, and :class:`cosim.engine.loop.RunError` for a failed run.
     """
-    from cosim.studies import metrics
+    from cosim.studies.analysis import metrics
 
     case = case if isinstance(case, Case) else load_case(case)
     chosen = list(controllers or case.controllers)
