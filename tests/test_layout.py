@@ -211,8 +211,9 @@ def test_no_module_over_500_lines():
 
 
 def _flat_modules(package: str, root: Path = ROOT) -> list[str]:
-    """The modules directly in ``package``'s folder, its __init__ not counted (cosim/: the ten commands)."""
-    return sorted(p.stem for p in (root / package.replace(".", "/")).glob("*.py") if p.stem != "__init__")
+    """The modules directly in ``package``'s folder, its __init__ and __main__ (the package's faces) not counted
+    (cosim/: the ten commands)."""
+    return sorted(p.stem for p in (root / package.replace(".", "/")).glob("*.py") if p.stem not in ("__init__", "__main__"))
 
 
 @pytest.mark.parametrize("package", [p for p in _packages() if p])
