@@ -10,7 +10,7 @@ removed) is run too, into ``twin/<controller>.csv``, for the ``fault_effect`` me
 
 The loop is :func:`cosim.engine.loop.run_system`; a system is made by
 :func:`cosim.engine.system.build_system`; the options are shared with the libcosim runner
-(:mod:`cosim.cli.options`) and the results written by :func:`cosim.cli.results.write_runs`.
+(:mod:`cosim.cli.options`); the run and its files: :func:`cosim.cli.results.run_and_write`.
 """
 from __future__ import annotations
 
@@ -27,13 +27,12 @@ from cosim.cli.options import (
     command,
     select_run,
 )
-from cosim.cli.results import write_runs
+from cosim.cli.results import run_and_write
 from cosim.cli.settings import check_settings, parse_settings
 from cosim.config.case import COUPLINGS
 from cosim.config.errors import ConfigError
-from cosim.engine.loop import run_system
+from cosim.studies.run.case_run import system_runner
 from cosim.engine.system import build_systems
-from cosim.engine.twin import fault_free
 
 __all__ = ["main"]
 
@@ -80,29 +79,9 @@ def main(args) -> int:
         return fail(2, str(exc))
 
     console = Console(args.quiet)
-
-    def runner(system_of):
-        def run(c: str, bar):
-            console.bar = bar
-            try:
-                return run_system(system_of(c), on_log=console.log,
-                                  progress=bar.update if bar is not None else None)
-            finally:
-                console.bar = None
-        return run
-
-    run_twin = runner(lambda c: fault_free(systems[c]))
-
-    def twin_one(c: str, bar):
-        if fault_free(systems[c]) is systems[c]:
-            return None       # no fault events: the run is its own twin
-        return run_twin(c, bar)
-
-    if args.no_twin:
-        twin_one = None
-    return write_runs(case, chosen, systems, runner(systems.__getitem__), out_dir, coupling=coupling,
-                      fault_info=args.fault_info, plots=not args.no_plots, quiet=args.quiet, twin_one=twin_one,
-                      described=described)
+    return run_and_write(case, chosen, systems, system_runner(on_log=console.log), out_dir, coupling=coupling,
+                         fault_info=args.fault_info, plots=not args.no_plots, quiet=args.quiet, twin=not args.no_twin,
+                         described=described, console=console)
 
 
 if __name__ == "__main__":

@@ -239,7 +239,7 @@ def test_cli_exit_codes_from_a_real_process(tmp_path, test_fmus):
     case = write_case(tmp_path, test_fmus)
     failed = run(str(case), "--no-plots", "--quiet")
     assert failed.returncode == 1 and "error: tiny [bad]" in failed.stderr
-    assert list((tmp_path / "results").iterdir()) == []   # no results/tiny, no temporary
+    assert not (tmp_path / "results").exists()   # nothing at all: no results/tiny, no temporary (the runs come first)
     good = run(str(case), "--no-plots", "--controllers", "good")
     assert good.returncode == 0, good.stderr
     assert (tmp_path / "results" / "tiny" / "good.csv").exists()   # default: results/<case>/

@@ -170,7 +170,7 @@ def command(make_parser: Callable[[], argparse.ArgumentParser],
 
     The arguments are parsed with ``make_parser()`` (``--help`` returns 0 and a usage error 2
     instead of raising SystemExit), and Ctrl-C anywhere in the body returns 130 with the one line
-    ``interrupted`` (the results writer, :func:`cosim.cli.results.write_runs`, reports an
+    ``interrupted`` (the case runners' body, :func:`cosim.cli.results.run_and_write`, reports an
     interrupted run itself; this catches the interrupts before and after it).
     """
     def decorate(body: Callable[[argparse.Namespace], int]) -> Callable[..., int]:

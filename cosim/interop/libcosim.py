@@ -298,14 +298,15 @@ def main(args) -> int:
 
 
 def _run_all(case, chosen, systems, files, out_dir, args) -> int:
-    from cosim.cli.results import write_runs
-    def run_one(c: str, bar):
-        return run_ssp(files[c][0], files[c][1] if systems[c].scenario is not None else None, systems[c],
-                       progress=bar.update if bar is not None else None,
-                       log_level="ERROR" if args.quiet else "WARNING")
+    from cosim.cli.results import run_and_write
 
-    return write_runs(case, chosen, systems, run_one, out_dir, coupling="jacobi", fault_info=args.fault_info,
-                      plots=not args.no_plots, quiet=args.quiet, engine="libcosim", failures=(LibcosimError,))
+    def run_one(system, c: str, twin: bool, progress):
+        return run_ssp(files[c][0], files[c][1] if systems[c].scenario is not None else None, systems[c],
+                       progress=progress, log_level="ERROR" if args.quiet else "WARNING")
+
+    return run_and_write(case, chosen, systems, run_one, out_dir, coupling="jacobi", fault_info=args.fault_info,
+                         plots=not args.no_plots, quiet=args.quiet, twin=False, engine="libcosim",
+                         failures=(LibcosimError,))
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ and returns the traces and the summary, writing nothing.
     run.traces["ftmpc"]["plant.psi"]          # a pandas DataFrame per controller
     run.summary["controllers"]["ftmpc"]["fault_effect"]
 
-``python -m cosim.master`` is this plus files and figures (:func:`cosim.cli.results.write_runs`); the
+``python -m cosim.master`` is this plus files and figures (:func:`cosim.cli.results.run_and_write`); the
 report and the golden tables call it directly.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from cosim.engine.loop import run_system
 from cosim.engine.system import System, build_systems
 from cosim.engine.twin import fault_free
 
-__all__ = ["CaseRun", "run_case", "system_runner"]
+__all__ = ["CaseRun", "run_case", "system_runner", "Runner", "ProgressHook"]
 
 
 @dataclass
@@ -35,18 +35,34 @@ class CaseRun:
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-def system_runner(on_log=None) -> Callable:
-    """``runner(system, controller, what, progress) -> DataFrame`` through the master's loop."""
-    def run(system: System, controller: str, what: str, progress=None):
+Runner = Callable[..., Any]
+"""``runner(system, controller, twin, progress) -> DataFrame``: one run of ``system`` (``twin``: it is the
+controller's fault-free twin; ``progress``: a callback with the number of steps done, or None)."""
+ProgressHook = Callable[[str, bool, int], Any]
+"""``progress(controller, twin, n_steps)``: a bar for that run (``update(n)``, ``close()``), or None."""
+
+
+def system_runner(on_log=None) -> Runner:
+    """A :data:`Runner` through the master's loop."""
+    def run(system: System, controller: str, twin: bool, progress=None):
         return run_system(system, on_log=on_log, progress=progress)
     return run
+
+
+def _run_one(runner: Runner, system: System, controller: str, twin: bool, progress: Optional[ProgressHook]):
+    bar = progress(controller, twin, system.n_steps) if progress is not None else None
+    try:
+        return runner(system, controller, twin, bar.update if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def run_case(case: Case | str | Path, controllers: Optional[Sequence[str]] = None, *,
              fault_info: Optional[str] = None, coupling: Optional[str] = None, twin: bool = True,
              overrides: Optional[Mapping[str, Any]] = None, build: bool = True,
-             runner: Optional[Callable] = None, engine: Optional[str] = None,
-             systems: Optional[Mapping[str, System]] = None) -> CaseRun:
+             runner: Optional[Runner] = None, engine: Optional[str] = None,
+             systems: Optional[Mapping[str, System]] = None, progress: Optional[ProgressHook] = None) -> CaseRun:
     """Run ``case`` (a :class:`Case`, a case name or a path) once per controller; return its results.
 
     Parameters
@@ -54,12 +70,14 @@ def run_case(case: Case | str | Path, controllers: Optional[Sequence[str]] = Non
     controllers : the case's controllers to run (default: all, in the case's order).
     fault_info : ``"oracle"`` | ``"detect"``: override the controllers' ``fault_info`` (None: the case's).
     coupling : ``"jacobi"`` | ``"gauss-seidel"`` (None: the case's).
-    twin : also run each controller's fault-free twin (``fault_effect`` in the summary).
+    twin : also run each controller's fault-free twin (``fault_effect`` in the summary); a system without
+        fault events is its own twin (not run twice): the one place that rule is made.
     overrides : further controller parameters, checked like a case file's.
     build : build the project's FMUs the case uses when missing or stale.
-    runner : ``runner(system, controller, what, progress) -> DataFrame`` (``what``: "" or " twin");
-        default :func:`system_runner` (the master's loop). Another engine (libcosim) plugs in here.
+    runner : a :data:`Runner`; default :func:`system_runner` (the master's loop). Another engine
+        (libcosim) plugs in here.
     systems : the controllers' systems when the caller has built and checked them already.
+    progress : a :data:`ProgressHook`, called before each run (the commands' progress bars); None: none.
 
     Raises :class:`cosim.config.errors.ConfigError` listing every problem of the case before anything
     runs, and :class:`cosim.engine.loop.RunError` for a failed run.
@@ -82,10 +100,11 @@ def run_case(case: Case | str | Path, controllers: Optional[Sequence[str]] = Non
     runner = runner or system_runner()
     run = CaseRun(case, coupling, systems)
     for c in chosen:
-        run.traces[c] = runner(systems[c], c, "", None)
+        run.traces[c] = _run_one(runner, systems[c], c, False, progress)
         if twin:
-            twin_system = fault_free(systems[c])
-            run.twins[c] = run.traces[c] if twin_system is systems[c] else runner(twin_system, c, " twin", None)
+            twin_system = fault_free(systems[c])     # the same system when it has no fault events
+            run.twins[c] = (run.traces[c] if twin_system is systems[c]
+                            else _run_one(runner, twin_system, c, True, progress))
     labels = {c: case.controllers[c].label for c in chosen}
     run.summary = metrics.summarize(case, run.traces, metrics.fault_time(case), coupling=coupling,
                                     fault_info=fault_info, labels=labels, twins=run.twins)
