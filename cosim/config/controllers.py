@@ -12,7 +12,7 @@ A new law is one :class:`Controller` row (and its FMU in ``cosim.fmus.builder.FM
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Optional
 
 from cosim.config.case import ControllerConfig
@@ -22,17 +22,11 @@ __all__ = ["Controller", "REGISTRY", "CONTROLLERS", "OURS", "PAPER_MPC", "ALL_AC
 
 
 @dataclass(frozen=True)
-class Controller:
-    """One compared controller."""
+class Controller(ControllerConfig):
+    """One compared controller: what a case's ``[controllers.<name>]`` table gives (``name``; ``fmu``, a name
+    in ``cosim.fmus.builder.FMUS``; ``label``, its name in tables and legends; ``parameters``, the FMU
+    parameters that make this law of the FMU), and how the studies treat it."""
 
-    name: str
-    """the name a case, a sweep and the results use (``<name>.csv``)"""
-    fmu: str
-    """the FMU it runs in the ``controller`` instance (a name in ``cosim.fmus.builder.FMUS``)"""
-    label: str
-    """its name in tables and figure legends"""
-    parameters: dict[str, Any] = field(default_factory=dict)
-    """the FMU parameters that make this law of the FMU"""
     linestyle: Any = None
     """matplotlib line style (None: the next of the figures' spare styles)"""
     on_top: bool = False
