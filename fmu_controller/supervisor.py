@@ -1,7 +1,7 @@
 """What happens at each controller sample, apart from FMI: fault knowledge, then the law.
 
 Shared by every controller FMU (``fmu_controller.fmus.controller``) and by in-process closed loops
-(``cosim.closed_loop``, used by the benchmark and the tests), so both run the same logic.
+(``cosim.studies.run.closed_loop``, used by the benchmark and the tests), so both run the same logic.
 """
 from __future__ import annotations
 

@@ -29,3 +29,10 @@ def ftmpc_fmu(fmus):
 @pytest.fixture(scope="session")
 def guidance_fmu(fmus):
     return fmus["Guidance"]
+
+
+@pytest.fixture(scope="session")
+def test_fmus(tmp_path_factory):
+    """The tests' own small FMUs (``tests/fmus.py``: Source, Gain, ...), built once per session."""
+    from tests.fmus import build_test_fmus
+    return build_test_fmus(tmp_path_factory.mktemp("test_fmus"))

@@ -1,6 +1,6 @@
 """Closed-loop runs of the real plant and the shipped FTMPC, replayed through the estimators.
 
-The estimators are not yet wired into the controller, so a run is simulated once (plant model
+A run is simulated once, outside the controller FMUs (plant model
 stepped in Python, ``cosim.studies.run.closed_loop`` timing: the command computed at t_k acts over
 [t_{k+1}, t_{k+2}]) and then fed sample by sample to an estimator exactly as the controller
 would: ``update`` with the measurement at t_k (nu and the rudder angle applied over

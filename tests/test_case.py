@@ -9,18 +9,12 @@ from cosim.config.errors import CaseError, ScenarioError
 from cosim.engine.system import build_system, validate_system
 from cosim.hosting.variables import describe
 from cosim.master import main
-from tests.fmus import build_test_fmus
 
 PAPER = {  # section, stop time, Tm, N, psi0, stuck angle [deg], fault time, controllers
     "case1": ("4.1", 10.0, 50.0, 10, 0.0, 15.0, 1.5, ["mpc", "ftmpc", "mpc_all"]),
     "case2": ("4.2", 40.0, 70.0, 20, 0.0, -10.0, 9.5, ["mpc", "ftmpc", "mpc_all"]),
     "case3": ("4.3", 60.0, 90.0, 30, -math.pi / 2, 10.0, 20.0, ["mpc", "ftmpc", "mpc_all", "bftc"]),
 }
-
-
-@pytest.fixture(scope="session")
-def test_fmus(tmp_path_factory):
-    return build_test_fmus(tmp_path_factory.mktemp("test_fmus"))
 
 
 @pytest.mark.parametrize("name", sorted(PAPER))

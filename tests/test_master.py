@@ -12,15 +12,9 @@ from cosim.config.scenario import parse_scenario
 from cosim.engine.loop import RunError, run_system
 from cosim.engine.system import FmuConfig, System, build_system
 from cosim.master import main
-from tests.fmus import build_test_fmus
 
 ROOT = Path(__file__).resolve().parent.parent
 H = 0.01
-
-
-@pytest.fixture(scope="session")
-def test_fmus(tmp_path_factory):
-    return build_test_fmus(tmp_path_factory.mktemp("test_fmus"))
 
 
 def chain(test_fmus, events=(), stop=0.1, gain_params=None, connections=None):

@@ -15,15 +15,9 @@ from fmpy import read_model_description
 
 from cosim.output.progress import LineProgress
 from cosim.master import main
-from tests.fmus import build_test_fmus
 from tests.test_master import write_case
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-@pytest.fixture(scope="module")
-def test_fmus(tmp_path_factory):
-    return build_test_fmus(tmp_path_factory.mktemp("test_fmus"))
 
 
 def test_set_changes_the_run_and_the_summary_records_what_was_run(tmp_path, test_fmus, capsys):

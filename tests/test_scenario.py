@@ -13,12 +13,6 @@ from cosim.config.scenario import (
 )
 from cosim.engine.loop import Modifiers
 from cosim.hosting.instance import FmuInstance
-from tests.fmus import build_test_fmus
-
-
-@pytest.fixture(scope="session")
-def test_fmus(tmp_path_factory):
-    return build_test_fmus(tmp_path_factory.mktemp("test_fmus"))
 
 
 @pytest.fixture(scope="module")

@@ -1,1 +1,3 @@
-"""The command line the case runners share, and results written atomically."""
+"""The command line: the table of ``python -m cosim COMMAND`` (``commands``), the options the case runners
+share (``options``, ``settings``, ``provenance``), running a case and writing its results (``results``), the
+sweep's command line (``sweep``)."""
