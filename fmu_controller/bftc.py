@@ -283,6 +283,12 @@ class BacksteppingFTC:
         self._predictor, self._yaw = self._make_functions()
         self.reset()
 
+    # the Law protocol (fmu_controller.signals.Law); the command acts two samples after its measurement
+    params = property(lambda self: self.p)
+    T_m = property(lambda self: self.Tm)
+    sample_time = property(lambda self: self.T)
+    command_delay = 2
+
     def _make_functions(self) -> tuple[BufferedFunction, BufferedFunction]:
         """``predict``'s one RK4 step over T and ``_yaw_terms`` as CasADi functions of the same model
         (``auv_model.model``, ``rk4_step``), evaluated in place (``BufferedFunction``)."""

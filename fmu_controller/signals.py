@@ -3,8 +3,13 @@ is given: :class:`fmu_common.faults.FaultState`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from auv_model.parameters import AUVParameters
+    from fmu_common.faults import FaultState
 
 STATUS_SOLVED = 0
 """``status`` output: the optimal control problem was solved (BFTC: always 0)."""
@@ -48,3 +53,23 @@ class Command:
     delta_R_cmd: float
     cost: float = 0.0
     status: int = STATUS_SOLVED
+
+
+class Law(Protocol):
+    """What the supervisor needs of a heading law (``TubeMPC``, ``BacksteppingFTC``): its step, its prediction
+    model and timing (for the thruster estimator it sets up), and its state for the FMU state."""
+
+    params: "AUVParameters"
+    """the prediction model's parameters"""
+    T_m: float
+    """the main thruster's command [N]"""
+    sample_time: float
+    """[s]"""
+    command_delay: int
+    """samples from computing a command to seeing it act in the measurements: 2 with delay compensation, else 1"""
+
+    def step(self, meas: Measurement, psi_ref: float, fault: "FaultState") -> Command: ...
+
+    def to_dict(self) -> dict: ...
+
+    def load(self, d: dict) -> None: ...

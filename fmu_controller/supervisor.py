@@ -7,13 +7,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from auv_model.parameters import TABLE1
 
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.estimation.effectiveness import EffectivenessEstimator, EffectivenessEstimatorSettings
 from fmu_controller.estimation.state_filter import StateFilter
 from fmu_controller.settings import FAULT_INFO
-from fmu_controller.signals import Command, Measurement
+from fmu_controller.signals import Command, Law, Measurement
 from fmu_common.faults import FaultState
 
 
@@ -37,12 +36,12 @@ class Supervisor:
     see them, and the thruster detector decides on the filter's estimate of e_1, e_2 and its variance.
     """
 
-    law: object
+    law: Law
     fault_info: str = "detect"
     fault_tolerant: bool = True
     detector: RudderStuckDetector = field(default_factory=RudderStuckDetector)
     thrusters: EffectivenessEstimator | None = None
-    """None: made at the first sample with T_m from the law's settings (``law.s.T_m``, else 0)"""
+    """None: made at the first sample on the law's prediction model, T_m and timing (:class:`Law`)"""
     model_uncertainty: float = 0.0
     """the thruster detector's allowance for the prediction model's gain error (``EffectivenessEstimatorSettings``)"""
     state_filter: StateFilter | None = None
@@ -95,15 +94,12 @@ class Supervisor:
 
     def _make_thrusters(self) -> EffectivenessEstimator:
         """The thruster estimator on the law's prediction model, its Tm and its command delay."""
-        settings = getattr(self.law, "s", None)
-        T_m = getattr(self.law, "Tm", None)
-        T_m = float(T_m if T_m is not None else getattr(settings, "T_m", 0.0))
-        delay = 2 if getattr(settings, "delay_compensation", True) else 1
+        law = self.law
         return EffectivenessEstimator(EffectivenessEstimatorSettings(
-            sample_time=float(getattr(settings, "sample_time", getattr(self.law, "T", 0.01))), command_delay=delay,
+            sample_time=float(law.sample_time), command_delay=int(law.command_delay),
             model_uncertainty=float(self.model_uncertainty), noise_aware=self.state_filter is not None,
             false_alarm_rate=float(self.false_alarm_rate), glr_threshold=float(self.glr_threshold)),
-            getattr(self.law, "p", None) or TABLE1, T_m)
+            law.params, float(law.T_m))
 
     @property
     def effectiveness_estimate(self) -> tuple[float, float]:

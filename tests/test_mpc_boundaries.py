@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from fmu_controller.mpc.trim import DEAD_EFFECTIVENESS
-from fmu_controller.mpc.tube_mpc import EFFECTIVENESS_RESOLUTION, MPCSettings, TubeMPC
+from fmu_controller.mpc.modes import EFFECTIVENESS_RESOLUTION
+from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_common.faults import FaultState
 
 ALARM_TIME, T = 0.1, 0.01

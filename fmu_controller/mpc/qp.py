@@ -9,6 +9,7 @@ horizon happens per sample.
 """
 from __future__ import annotations
 
+
 import math
 
 import casadi as ca
@@ -18,7 +19,38 @@ from auv_model.compiled import BufferedFunction
 from fmu_controller.mpc.lateral import LateralModel
 from fmu_controller.mpc.tube import Tube
 
-__all__ = ["Kernel", "condense"]
+__all__ = ["Kernel", "KX", "condense"]
+
+
+class KX:
+    """The kernel's vector layout: where each quantity sits in a :class:`Kernel`'s parameter vector ``x``,
+    ``prep``'s ``aux`` and ``post``'s ``out`` (the one place these offsets are written)."""
+
+    z: slice = slice(0, 3)
+    """x: z = [e_psi, v, r] measured (eq. 14's state)"""
+    theta_on_way: slice = slice(3, 7)
+    """x: Theta = [T1, T2, T3, delta_R] on its way to the plant (the last command; a stuck rudder at alpha)"""
+    u: int = 7
+    """x: the surge speed [m/s]"""
+    e4: slice = slice(8, 12)
+    """x: [e1, e2, 1, 1], the known effectiveness of each actuator"""
+    d_hat: slice = slice(12, 15)
+    """x: the estimated disturbance [N, N, N m] (offset-free law)"""
+    target: slice = slice(15, None)
+    """x: the steady-state target y_t (offset-free law)"""
+    z_pred: slice = slice(0, 3)
+    """aux: z predicted one sample ahead (where the plan starts)"""
+    c: slice = slice(3, 6)
+    """aux: the affine term c of the linearised prediction"""
+    j_constant: int = 6
+    """aux: J's constant part"""
+    theta: slice = slice(0, 4)
+    """out: the command Theta"""
+    z_nominal_next: slice = slice(4, 7)
+    """out: the nominal state at the next sample"""
+    cost: int = 7
+    """out: J of eq. (27) (eq. 24 when healthy)"""
+
 
 
 class Kernel:
@@ -46,7 +78,7 @@ class Kernel:
         n_w = nU + 3 + 1
         self.m, self.nU, self.n_w, self.n_q = m, nU, n_w, 6 + m
         x = ca.SX.sym("x", 15 + 3 + m)
-        z, Theta_way, u, e4, d, y_t = x[0:3], x[3:7], x[7], x[8:12], x[12:15], x[15:]
+        z, Theta_way, u, e4, d, y_t = x[KX.z], x[KX.theta_on_way], x[KX.u], x[KX.e4], x[KX.d_hat], x[KX.target]
         Theta_eff = Theta_way * e4          # what the plant applies (exact when e = 1)
         Theta_sel = ca.vertcat(*[Theta_way[i] for i in inputs])
         A, B = ca.SX.sym("A", 3, 3), ca.SX.sym("B", 3, m)
@@ -66,12 +98,12 @@ class Kernel:
                            ["x", "A", "B", "G", "L_N", "J_c"], ["g", "lba", "uba", "lbx", "ubx", "aux"])
         w, cost, aux_in = ca.SX.sym("w", n_w), ca.SX.sym("cost"), ca.SX.sym("aux", 7)
         Thb0, zb0, sigma = w[:m], w[nU:nU + 3], w[n_w - 1]
-        Theta_opt = Thb0 + ca.mtimes(ca.DM(tube.K), aux_in[0:3] - zb0)
+        Theta_opt = Thb0 + ca.mtimes(ca.DM(tube.K), aux_in[KX.z_pred] - zb0)
         Theta = [0.0, 0.0, T_m, Theta_way[3]]  # a dead thruster 0, T3 = Tm, a stuck rudder where it is
         for j, i in enumerate(inputs):
             Theta[i] = ca.fmin(ca.fmax(Theta_opt[j], lb[j]), ub[j])
-        out = ca.vertcat(*Theta, ca.mtimes(A, zb0) + ca.mtimes(B, Thb0) + aux_in[3:6],
-                         cost + aux_in[6] - rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma))
+        out = ca.vertcat(*Theta, ca.mtimes(A, zb0) + ca.mtimes(B, Thb0) + aux_in[KX.c],
+                         cost + aux_in[KX.j_constant] - rho_terminal * (0.5 * sigma ** 2 + 1e-3 * sigma))
         post = ca.Function("post", [w, cost, aux_in, x, A, B], [ca.densify(out)],
                            ["w", "cost", "aux", "x", "A", "B"], ["out"])
         self.prep = BufferedFunction(prep)

@@ -71,7 +71,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -80,15 +79,15 @@ from auv_model import model
 from auv_model.parameters import AUVParameters, TABLE1
 from fmu_controller.estimation.disturbance import DisturbanceEstimator, DisturbanceEstimatorSettings
 from fmu_controller.mpc.lateral import FAULT_INPUTS, HEALTHY_INPUTS, LateralModel, steady_surge_speed
-from fmu_controller.mpc.qp import Kernel, condense
-from fmu_controller.mpc.trim import DEAD_EFFECTIVENESS, INPUT_NAMES, Target, steady_state_target
-from fmu_controller.mpc.tube import Tube, make_tube
+from fmu_controller.mpc.modes import (RUDDER_INPUTS, Mode, effectiveness4,
+                                      mode_name)
+from fmu_controller.mpc.qp import KX, Kernel, condense
+from fmu_controller.mpc.trim import DEAD_EFFECTIVENESS, Target, steady_state_target
+from fmu_controller.mpc.tube import make_tube
 from fmu_controller.settings import MPCSettings
 from fmu_common.faults import FaultState
 from fmu_controller.signals import (STATUS_FALLBACK, STATUS_NOT_CONTROLLABLE, STATUS_REDUCED_ROBUSTNESS, STATUS_SOLVED, Command, Measurement)
 
-EFFECTIVENESS_RESOLUTION = 1e-3
-"""Known effectiveness is rounded to this before use, so a mode is built once per fault, not per sample."""
 HP_GAIN = 2.0
 """L1 gain of the observer's high-pass 1 - LP: the share of a bounded zero-mean disturbance left in d - d_hat."""
 TARGET_D_TOL = 0.05
@@ -98,32 +97,6 @@ TARGET_U_TOL = 0.02
 TARGET_STEP_TOL = 1e-6
 """The target's iteration stops at a (scaled) step below this: one iteration fewer than converging to 1e-9
 from the last target's sway speed (its error is then about 2e-3 of it: the iteration converges linearly)."""
-RUDDER_INPUTS = (3,)
-"""delta_R alone: the paper's conventional MPC (actuators = "rudder")."""
-
-
-@dataclass
-class _Mode:
-    """Everything that depends on the optimised input set and the thrusters' effectiveness."""
-
-    inputs: tuple[int, ...]
-    tube: Tube | None                       # None: no yaw authority with these inputs (status 2)
-    lb: np.ndarray      # actuator limits of the selected inputs
-    ub: np.ndarray
-    R_Theta: np.ndarray
-    blocking: np.ndarray                    # maps the free moves to the N-step input sequence
-    kernel: "Kernel | None" = None         # the per-sample computation (None without a tube)
-    lin_key: tuple[float, float, float] | None = None   # (u, v, r) of the last linearisation
-    plan: np.ndarray | None = None          # previous optimal decision vector
-    z_nominal_next: np.ndarray | None = None
-    eff: np.ndarray | None = None           # effectiveness of each selected input (1 for the rudder)
-    reason: str = ""                        # why the mode has no tube
-
-    def __post_init__(self):
-        if self.eff is None:
-            self.eff = np.ones(len(self.inputs))
-
-
 class TubeMPC:
     """The FTMPC law. ``fault_tolerant=False`` gives the conventional MPC (never reconfigures)."""
 
@@ -154,6 +127,12 @@ class TubeMPC:
         self._fault_key: tuple | None = None      # what was known of the actuators at the last sample
         self._relin_deferred = False              # the last sample left its due re-linearisation to this one
 
+    # the Law protocol (fmu_controller.signals.Law)
+    params = property(lambda self: self.p)
+    T_m = property(lambda self: self.s.T_m)
+    sample_time = property(lambda self: self.s.sample_time)
+    command_delay = property(lambda self: 2 if self.s.delay_compensation else 1)
+
     def tube_disturbance_bound(self) -> np.ndarray:
         """Per-channel bound of the disturbance the tube contains [N, N, N m].
 
@@ -175,20 +154,7 @@ class TubeMPC:
         Bt = model.B_tau(u, self.p)[1:, list(inputs)]
         return Bt if eff is None else Bt * np.asarray(eff, dtype=float)
 
-    @staticmethod
-    def mode_name(inputs, eff) -> str:
-        """"healthy" / "fault" for the rudder-only sets at full effectiveness, else e.g. "T1*0.5+T2+delta_R"."""
-        inputs, eff = tuple(inputs), tuple(float(e) for e in eff)
-        if all(e == 1.0 for e in eff):
-            if inputs == tuple(HEALTHY_INPUTS):
-                return "healthy"
-            if inputs == tuple(FAULT_INPUTS):
-                return "fault"
-            if inputs == RUDDER_INPUTS:
-                return "rudder"
-        if not inputs:
-            return "none"
-        return "+".join(INPUT_NAMES[i] + ("" if e == 1.0 else f"*{e:g}") for i, e in zip(inputs, eff))
+    mode_name = staticmethod(mode_name)
 
     def select(self, fault: FaultState) -> tuple[tuple[int, ...], tuple[float, ...]]:
         """The optimised inputs and their effectiveness for what is known about the actuators."""
@@ -200,14 +166,9 @@ class TubeMPC:
         inputs = tuple(i for i in candidates if e[i] >= DEAD_EFFECTIVENESS)
         return inputs, tuple(float(e[i]) for i in inputs)
 
-    @staticmethod
-    def effectiveness4(fault: FaultState) -> np.ndarray:
-        """[e1, e2, 1, 1], rounded to ``EFFECTIVENESS_RESOLUTION`` (the plant's diag(e) of B_tau columns)."""
-        e = [min(max(round(float(x) / EFFECTIVENESS_RESOLUTION) * EFFECTIVENESS_RESOLUTION, 0.0), 1.0)
-             for x in fault.effectiveness]
-        return np.array([e[0], e[1], 1.0, 1.0])
+    effectiveness4 = staticmethod(effectiveness4)
 
-    def mode(self, inputs, eff) -> _Mode:
+    def mode(self, inputs, eff) -> Mode:
         """The mode of this input set and effectiveness, built on first use and cached."""
         name = self.mode_name(inputs, eff)
         if name not in self.modes:
@@ -226,7 +187,7 @@ class TubeMPC:
             self._selections[key] = entry
         return entry
 
-    def _make_mode(self, inputs, eff=None) -> _Mode:
+    def _make_mode(self, inputs, eff=None) -> Mode:
         """Tube, bounds, weights and the per-sample kernel of one input set, linearised at the
         operating point (surge at the steady speed for Tm, v = r = 0, the rudder at 0)."""
         s = self.s
@@ -235,7 +196,7 @@ class TubeMPC:
         lb, ub = full_lb[list(inputs)], full_ub[list(inputs)]
         blocking = self._blocking(max(1, len(inputs)))
         if not inputs:
-            return _Mode(tuple(inputs), None, lb, ub, np.zeros((0, 0)), blocking, eff=eff,
+            return Mode(tuple(inputs), None, lb, ub, np.zeros((0, 0)), blocking, eff=eff,
                          reason="no optimised input left (thrusters dead, rudder stuck)")
         Theta0 = np.array([0.0, 0.0, s.T_m, 0.0])
         lin = self.lateral.discretise(np.zeros(3), Theta0, self.u_op, inputs)
@@ -252,7 +213,7 @@ class TubeMPC:
         try:
             tube = make_tube(lin.A, lin.B * eff, self.Q, R, w_bar, lb, ub)
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
-            return _Mode(tuple(inputs), None, lb, ub, R_Theta, blocking, eff=eff,
+            return Mode(tuple(inputs), None, lb, ub, R_Theta, blocking, eff=eff,
                          reason=f"no tube for inputs {inputs}: {exc}")
         blocking = self._blocking(len(inputs))
         n_w = blocking.shape[1] + 3 + 1
@@ -267,7 +228,7 @@ class TubeMPC:
         solver = ca.conic(f"mpc_{len(inputs)}", s.solver, qp, opts)
         kernel = Kernel(self.lateral, tube, tuple(inputs), lb, ub, s.T_m, blocking, solver,
                         s.rho_terminal, s.delay_compensation)
-        return _Mode(tuple(inputs), tube, lb, ub, R_Theta, blocking, kernel, eff=eff)
+        return Mode(tuple(inputs), tube, lb, ub, R_Theta, blocking, kernel, eff=eff)
 
     def _blocking(self, m: int) -> np.ndarray:
         """(N m, n_moves m) 0/1 matrix holding each free move for ceil(N / moves) steps."""
@@ -281,6 +242,32 @@ class TubeMPC:
 
     # ------------------------------------------------------------------ per sample
     def step(self, meas: Measurement, psi_ref: float, fault: FaultState) -> Command:
+        """One sample of the law: the command for the next sample interval.
+
+        Parameters
+        ----------
+        meas : Measurement
+            The plant's state at this sample (x, y [m], psi [rad], u, v [m/s], r [rad/s]) and the measured
+            rudder angle delta_R_meas [rad] (the state filter's estimate with noisy sensors).
+        psi_ref : float
+            The reference heading [rad] (guidance's).
+        fault : FaultState
+            What the controller believes of its actuators: a rudder stuck at ``rudder_stuck_angle`` [rad],
+            the thrusters' effectiveness; it selects the mode (the optimised inputs, eqs. 11-12).
+
+        Returns
+        -------
+        Command
+            T1, T2, T3 [N], delta_R_cmd [rad], the cost J (eq. 27; eq. 24 healthy) and ``status``:
+            ``STATUS_SOLVED`` (0), ``STATUS_FALLBACK`` (1: the solver failed; the shifted plan and the
+            ancillary law, eq. 22), ``STATUS_NOT_CONTROLLABLE`` (2: no trim within the hardware limits or
+            no yaw authority left), ``STATUS_REDUCED_ROBUSTNESS`` (3: a trim only beyond the tube's
+            tightened bounds).
+
+        The optimal control problem (eqs. 24-27) is the condensed QP of the mode's kernel (``qp.Kernel``;
+        its vector layout ``qp.KX``), planned from the state one sample ahead with the command on its way
+        (``delay_compensation``), re-linearised when (u, v, r) leave ``relin_tol``.
+        """
         s = self.s
         inputs, mode, self.last_mode, e4 = self._selection(fault)
         u = float(meas.u)
@@ -289,42 +276,23 @@ class TubeMPC:
         if fault.rudder_stuck:
             Theta_on_way[3] = fault.rudder_stuck_angle
         if self.estimator is not None:
-            fault_key = (bool(fault.rudder_stuck), float(e4[0]), float(e4[1]))
-            if self._fault_key is not None and fault_key != self._fault_key:
-                self.estimator.reset()      # the model error absorbed so far no longer applies: bound restarts
-            self._fault_key = fault_key
-            # d_hat explains the rudder with the angle the law predicts and trims with: once the rudder is known
-            # stuck, alpha, so an error in alpha (sensor noise and bias in its estimate) is absorbed as a
-            # persistent disturbance instead of being left as a steady heading offset
-            rudder = fault.rudder_stuck_angle if fault.rudder_stuck else float(meas.delta_R_meas)
-            self.d_hat = self.estimator.update(np.array([u, meas.v, meas.r]), rudder, fault)
+            self._estimate(meas, fault, e4, u)
         if mode.tube is None:
             return self._not_controllable(fault)
         k = mode.kernel
-        x = k.x            # [z, Theta_on_way, u, e4, d_hat, y_t]
-        x[0], x[1], x[2] = e_psi, meas.v, meas.r
-        x[3:7] = Theta_on_way
-        x[7] = u
-        x[8:12] = e4
+        x = k.x            # [z, Theta_on_way, u, e4, d_hat, y_t]: qp.KX
+        x[KX.z] = e_psi, meas.v, meas.r
+        x[KX.theta_on_way] = Theta_on_way
+        x[KX.u] = u
+        x[KX.e4] = e4
         retargeted = False
         if self.estimator is not None:
-            x[12:15] = self.d_hat
+            x[KX.d_hat] = self.d_hat
             previous = self._target_key
-            x[15:] = self._steady_target(mode, fault, u, e4).y
+            x[KX.target] = self._steady_target(mode, fault, u, e4).y
             retargeted = previous is not None and self._target_key is not previous
         k.prep()
-        # A and B re-used while (u, v, r) of z_pred stay within relin_tol of the last linearisation; a sample
-        # that has just recomputed the target leaves a due re-linearisation to the next, once (the two would
-        # double the sample's time: they are the slowest things a sample does)
-        key, tol = mode.lin_key, s.relin_tol
-        v_pred, r_pred = float(k.aux[1]), float(k.aux[2])
-        due = key is None or not (abs(u - key[0]) <= tol[0] and abs(v_pred - key[1]) <= tol[1]
-                                  and abs(r_pred - key[2]) <= tol[2])
-        defer = due and key is not None and retargeted and not self._relin_deferred
-        self._relin_deferred = defer
-        if due and not defer:
-            self._linearise(mode, (u, v_pred, r_pred))
-            k.prep()
+        self._relinearise_if_due(mode, u, retargeted)
         status, cost, ok = STATUS_SOLVED, 0.0, False
         if k.H_finite and np.isfinite(k.g).all() and np.isfinite(k.lbx).all():
             if mode.plan is None or len(mode.plan) != k.n_w:
@@ -339,15 +307,15 @@ class TubeMPC:
         if ok:
             k.post()
             mode.plan = k.w.copy()
-            Theta = k.out[0:4].copy()
-            mode.z_nominal_next = k.out[4:7].copy()
+            Theta = k.out[KX.theta].copy()
+            mode.z_nominal_next = k.out[KX.z_nominal_next].copy()
             # J of eq. (27) (eq. 24 when healthy): the QP objective plus its constant, minus the slack penalty
-            cost = float(k.out[7])
+            cost = float(k.out[KX.cost])
         else:
             status = STATUS_FALLBACK
             self.fallbacks += 1
             Theta = np.array([0.0, 0.0, s.T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
-            Theta[list(inputs)] = np.clip(self._fallback(mode, k.aux[0:3].copy()), mode.lb, mode.ub)
+            Theta[list(inputs)] = np.clip(self._fallback(mode, k.aux[KX.z_pred].copy()), mode.lb, mode.ub)
         if not np.isfinite(Theta).all():  # last line of defence: never publish NaN
             Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
         elif self.estimator is not None:
@@ -364,6 +332,32 @@ class TubeMPC:
             self.estimator.published(Theta)
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), cost, status)
 
+    def _estimate(self, meas: Measurement, fault: FaultState, e4: np.ndarray, u: float) -> None:
+        """d_hat from this sample (the offset-free law), restarted when what is known of the actuators changes."""
+        fault_key = (bool(fault.rudder_stuck), float(e4[0]), float(e4[1]))
+        if self._fault_key is not None and fault_key != self._fault_key:
+            self.estimator.reset()      # the model error absorbed so far no longer applies: bound restarts
+        self._fault_key = fault_key
+        # d_hat explains the rudder with the angle the law predicts and trims with: once the rudder is known
+        # stuck, alpha, so an error in alpha (sensor noise and bias in its estimate) is absorbed as a
+        # persistent disturbance instead of being left as a steady heading offset
+        rudder = fault.rudder_stuck_angle if fault.rudder_stuck else float(meas.delta_R_meas)
+        self.d_hat = self.estimator.update(np.array([u, meas.v, meas.r]), rudder, fault)
+
+    def _relinearise_if_due(self, mode: Mode, u: float, retargeted: bool) -> None:
+        """A and B re-used while (u, v, r) of z_pred stay within relin_tol of the last linearisation; a sample
+        that has just recomputed the target leaves a due re-linearisation to the next, once (the two would
+        double the sample's time: they are the slowest things a sample does)."""
+        k, key, tol = mode.kernel, mode.lin_key, self.s.relin_tol
+        _, v_pred, r_pred = (float(a) for a in k.aux[KX.z_pred])
+        due = key is None or not (abs(u - key[0]) <= tol[0] and abs(v_pred - key[1]) <= tol[1]
+                                  and abs(r_pred - key[2]) <= tol[2])
+        defer = due and key is not None and retargeted and not self._relin_deferred
+        self._relin_deferred = defer
+        if due and not defer:
+            self._linearise(mode, (u, v_pred, r_pred))
+            k.prep()
+
     def _not_controllable(self, fault: FaultState) -> Command:
         """No yaw authority: thrusters off, the rudder where it is stuck (or centred), status 2."""
         Theta = np.array([0.0, 0.0, self.s.T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
@@ -374,7 +368,7 @@ class TubeMPC:
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), 0.0,
                        STATUS_NOT_CONTROLLABLE)
 
-    def _steady_target(self, mode: _Mode, fault: FaultState, u: float, e4: np.ndarray) -> "Target":
+    def _steady_target(self, mode: Mode, fault: FaultState, u: float, e4: np.ndarray) -> "Target":
         """The steady-state target against d_hat (0 without estimation) for this mode: heading held
         (e_psi = r = 0), the sway speed v and the optimised inputs Theta_t of least weighted effort
         ``1/2 (q_v v^2 + Theta_t' R_Theta Theta_t)`` over the whole family of trims in v, within the
@@ -405,7 +399,7 @@ class TubeMPC:
             return STATUS_NOT_CONTROLLABLE
         return STATUS_SOLVED if self.target.robust else STATUS_REDUCED_ROBUSTNESS
 
-    def _saturation_alarm(self, mode: _Mode, Theta_sel: np.ndarray, u: float, abs_e: float) -> bool:
+    def _saturation_alarm(self, mode: Mode, Theta_sel: np.ndarray, u: float, abs_e: float) -> bool:
         """True when the optimised inputs' yaw moment has sat at its limit (within 1 % of its range)
         for longer than ``sat_alarm_time`` while |e_psi| stayed above ``sat_band`` and did not
         decrease by more than a tenth of it over that time."""
@@ -422,7 +416,7 @@ class TubeMPC:
             return False
         return abs_e > self.s.sat_band and abs_e > self.sat_errors[0] - 0.1 * self.s.sat_band
 
-    def _linearise(self, mode: _Mode, key: tuple[float, float, float]) -> None:
+    def _linearise(self, mode: Mode, key: tuple[float, float, float]) -> None:
         """Re-linearise at (u, v, r) = key (A and B depend on nothing else) and rebuild the condensed
         matrices. Between re-linearisations the affine term c is still computed exactly at every
         sample, so the first predicted step is exact and only the Jacobians A, B are reused."""
@@ -437,13 +431,13 @@ class TubeMPC:
         self._condense(mode, A, B, u)
         mode.lin_key = (u, v, r)
 
-    def _condense(self, mode: _Mode, A: np.ndarray, B: np.ndarray, u: float) -> None:
+    def _condense(self, mode: Mode, A: np.ndarray, B: np.ndarray, u: float) -> None:
         """The QP's matrices at (A, B) written into the mode's kernel (``qp.condense``)."""
         Bt = self._force_map(u, mode.inputs, mode.eff)
         R_stage = Bt.T @ self.R_tau @ Bt + mode.R_Theta
         condense(mode.kernel, A, B, self.Q, mode.tube.P, R_stage, self.s.rho_terminal)
 
-    def _fallback(self, mode: _Mode, z_pred: np.ndarray) -> np.ndarray:
+    def _fallback(self, mode: Mode, z_pred: np.ndarray) -> np.ndarray:
         """Shifted previous plan plus the ancillary law; the ancillary LQR law with no plan."""
         m = len(mode.inputs)
         if mode.plan is None or mode.z_nominal_next is None:
