@@ -332,6 +332,26 @@ class BacksteppingFTC:
 
     # ------------------------------------------------------------------ the law
     def step(self, meas: Measurement, psi_ref: float, fault: FaultState = FaultState()) -> Command:
+        """One sample of the backstepping law (module doc, docs/bftc.md): the command for the next interval.
+
+        Parameters
+        ----------
+        meas : Measurement
+            The plant's state at this sample (x, y [m], psi [rad], u, v [m/s], r [rad/s]; the state filter's
+            estimate with noisy sensors); with ``delay_compensation`` predicted one sample ahead first.
+        psi_ref : float
+            The reference heading [rad].
+        fault : FaultState
+            What the controller believes of its actuators: a rudder stuck at ``rudder_stuck_angle`` [rad]
+            (its force, eq. 9, is subtracted before the allocation), the thrusters' effectiveness.
+
+        Returns
+        -------
+        Command
+            T1, T2, T3 [N], delta_R_cmd [rad], cost 0 and ``status``: ``STATUS_SOLVED`` (0), or
+            ``STATUS_NOT_CONTROLLABLE`` (2) once the demanded moment has saturated the actuators for longer
+            than ``sat_alarm_time`` (the adaptive law's alarm, not a loss of yaw authority).
+        """
         g, m33, T = self.g, self.m33, self.T
         state = meas.state
         if g.delay_compensation:

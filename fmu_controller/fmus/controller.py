@@ -174,6 +174,11 @@ class ControllerSlave(SafeSlave):
         self.T3 = float(self.Tm)
 
     def on_step(self, t, h):
+        """doStep(t -> t + h): one law sample per ``sample_time`` in the step (refused with ``InputError``
+        unless h is a whole multiple of it), each from the inputs at t (the measurements, psi_ref [rad], the
+        oracle fault inputs with ``fault_info = "oracle"``, range-checked as ``fmu_common.faults`` states
+        them); the outputs (T1, T2, T3 [N], delta_R_cmd [rad], ``status``: 0 solved, 1 solver fallback, 2 not
+        controllable, 3 reduced robustness; the estimates and statistics) are the last sample's."""
         if self.fault_info == "oracle":
             for name in checked_inputs(FaultState.read(self, ORACLE_PREFIX), ORACLE_PREFIX):
                 self.check_range(name)
@@ -185,6 +190,7 @@ class ControllerSlave(SafeSlave):
             t += self.sample_time
 
     def _sample(self, t: float) -> None:
+        """One sample: the rudder sensor's plausibility, then the supervisor (fault knowledge, the law)."""
         start = time.perf_counter()
         lo, hi = self._rudder_range
         rudder_valid = lo <= self.delta_R_meas <= hi

@@ -51,6 +51,8 @@ class Guidance(SafeSlave):
         self._publish()
 
     def on_step(self, t, h):
+        """doStep(t -> t + h): the guidance law's outputs from the position inputs x, y [m] at t: psi_ref
+        [rad], the reference point x_ref, y_ref [m] and position_error [m] (``fmu_controller.guidance``)."""
         self._publish()
 
     def _publish(self):
