@@ -5,7 +5,7 @@ With T3 = Tm fixed, surge is not actuated by Theta_f, so surge u is held at its 
 value over the horizon (a parameter) and the tube is computed on this subsystem only.
 
 Actuator vector Theta = [T1, T2, T3, delta_R] as in eq. (5). The optimised inputs are
-``HEALTHY_INPUTS`` = (T1, T2, delta_R) for the conventional MPC and ``FAULT_INPUTS`` = (T1, T2)
+``HEALTHY_INPUTS`` = (T1, T2, delta_R) for the conventional MPC and ``STUCK_RUDDER_INPUTS`` = (T1, T2)
 (Theta_f, eq. 11) once the rudder is known to be stuck; the rest of Theta (T3 = Tm and the
 stuck rudder) is the known term tau_c of eqs. (7)-(9).
 
@@ -28,7 +28,7 @@ from auv_model.parameters import AUVParameters
 
 HEALTHY_INPUTS = (0, 1, 3)
 """Indices into Theta of the inputs the conventional MPC optimises: T1, T2, delta_R."""
-FAULT_INPUTS = (0, 1)
+STUCK_RUDDER_INPUTS = (0, 1)
 """Indices into Theta of Theta_f = [T1, T2] (eq. 11), optimised under a rudder-stuck fault."""
 
 

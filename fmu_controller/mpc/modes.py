@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fmu_common.faults import FaultState
-from fmu_controller.mpc.lateral import FAULT_INPUTS, HEALTHY_INPUTS
+from fmu_controller.mpc.lateral import STUCK_RUDDER_INPUTS, HEALTHY_INPUTS
 from fmu_controller.mpc.qp import Kernel
 from fmu_controller.mpc.trim import INPUT_NAMES
 from fmu_controller.mpc.tube import Tube
@@ -50,7 +50,7 @@ def mode_name(inputs, eff) -> str:
     if all(e == 1.0 for e in eff):
         if inputs == tuple(HEALTHY_INPUTS):
             return "healthy"
-        if inputs == tuple(FAULT_INPUTS):
+        if inputs == tuple(STUCK_RUDDER_INPUTS):
             return "fault"
         if inputs == RUDDER_INPUTS:
             return "rudder"

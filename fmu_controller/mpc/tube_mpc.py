@@ -78,7 +78,7 @@ import numpy as np
 from auv_model import model
 from auv_model.parameters import AUVParameters, TABLE1
 from fmu_controller.estimation.disturbance import DisturbanceEstimator, DisturbanceEstimatorSettings
-from fmu_controller.mpc.lateral import FAULT_INPUTS, HEALTHY_INPUTS, LateralModel, steady_surge_speed
+from fmu_controller.mpc.lateral import STUCK_RUDDER_INPUTS, HEALTHY_INPUTS, LateralModel, steady_surge_speed
 from fmu_controller.mpc.modes import (RUDDER_INPUTS, Mode, effectiveness4,
                                       mode_name)
 from fmu_controller.mpc.qp import KX, Kernel, condense
@@ -109,7 +109,7 @@ class TubeMPC:
         self._full_lb, self._full_ub = np.array(params.Theta_min), np.array(params.Theta_max)
         healthy = RUDDER_INPUTS if settings.actuators == "rudder" else HEALTHY_INPUTS
         self.modes = {self.mode_name(healthy, (1.0,) * len(healthy)): self._make_mode(healthy),
-                      "fault": self._make_mode(FAULT_INPUTS)}
+                      "fault": self._make_mode(STUCK_RUDDER_INPUTS)}
         self._selections: dict = {}   # (rudder_stuck, e1, e2) -> (inputs, mode, its name, effectiveness4)
         self.last_Theta = np.array([0.0, 0.0, settings.T_m, 0.0])
         self.fallbacks = 0
