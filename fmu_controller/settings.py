@@ -10,11 +10,11 @@ at initialisation with the same range.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from fmu_common.settings import check_ranges, setting
 
-__all__ = ["ControllerSettings", "MPCSettings", "WEIGHT_MAX", "ACTUATOR_SETS", "FAULT_INFO", "QP_SOLVERS"]
+__all__ = ["ControllerSettings", "DetectorSettings", "MPCSettings", "WEIGHT_MAX", "ACTUATOR_SETS", "FAULT_INFO", "QP_SOLVERS"]
 
 ACTUATOR_SETS = ("all", "rudder", "rudder_first")
 """``MPCSettings.actuators``: what the (FT)MPC optimises while the rudder is healthy."""
@@ -60,6 +60,39 @@ class ControllerSettings:
 
     def __post_init__(self):
         check_ranges(self)
+
+
+DETECT_PREFIX = "detect_"
+"""The detectors' settings are the controller settings named ``detect_*`` (:class:`DetectorSettings`)."""
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    """The fault detectors' tuning as one group: each field is the controller setting ``detect_<field>``,
+    declared once (doc, unit, range, default) in :class:`ControllerSettings`; :meth:`of` reads them."""
+
+    threshold: float
+    """the rudder-angle residual threshold [rad]"""
+    persistence: int
+    """samples above it to declare a stuck rudder"""
+    model_uncertainty: float
+    """the thruster detector's allowance for the prediction model's gain error [1]"""
+    false_alarm_rate: float
+    """false alarms per hour the noise-aware thresholds are set from [1/h]"""
+    cusum_threshold: float
+    """the rudder CUSUM's h (0: from the false-alarm rate)"""
+    rudder_shift: float
+    """the stuck offset the rudder CUSUM is tuned for [rad]"""
+    glr_threshold: float
+    """each thruster's GLR threshold c (0: from the false-alarm rate)"""
+
+    @classmethod
+    def of(cls, source=None) -> "DetectorSettings":
+        """The group from ``source``'s ``detect_*`` attributes (a :class:`ControllerSettings` or a controller
+        FMU); None: the defaults."""
+        source = ControllerSettings() if source is None else source
+        types = {"int": int, "float": float}
+        return cls(**{f.name: types[f.type](getattr(source, DETECT_PREFIX + f.name)) for f in fields(cls)})
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.estimation.effectiveness import EffectivenessEstimator, EffectivenessEstimatorSettings
 from fmu_controller.estimation.state_filter import StateFilter
-from fmu_controller.settings import FAULT_INFO
+from fmu_controller.settings import FAULT_INFO, DetectorSettings
 from fmu_controller.signals import Command, Law, Measurement
 from fmu_common.faults import FaultState
 
@@ -42,13 +42,10 @@ class Supervisor:
     detector: RudderStuckDetector = field(default_factory=RudderStuckDetector)
     thrusters: EffectivenessEstimator | None = None
     """None: made at the first sample on the law's prediction model, T_m and timing (:class:`Law`)"""
-    model_uncertainty: float = 0.0
-    """the thruster detector's allowance for the prediction model's gain error (``EffectivenessEstimatorSettings``)"""
     state_filter: StateFilter | None = None
-    false_alarm_rate: float = 0.01
-    """false alarms per hour the thruster detector's GLR threshold is set from (with a state filter) [1/h]"""
-    glr_threshold: float = 0.0
-    """the thruster detector's GLR threshold c [std]; 0: from ``false_alarm_rate``"""
+    detection: DetectorSettings = field(default_factory=DetectorSettings.of)
+    """the detectors' tuning; the thruster detector takes its model uncertainty, false-alarm rate and GLR
+    threshold from it (``EffectivenessEstimatorSettings``)"""
     oracle_latched_alpha: float | None = None
     last_valid_rudder: float = 0.0
     last_measurement: Measurement | None = None
@@ -97,8 +94,8 @@ class Supervisor:
         law = self.law
         return EffectivenessEstimator(EffectivenessEstimatorSettings(
             sample_time=float(law.sample_time), command_delay=int(law.command_delay),
-            model_uncertainty=float(self.model_uncertainty), noise_aware=self.state_filter is not None,
-            false_alarm_rate=float(self.false_alarm_rate), glr_threshold=float(self.glr_threshold)),
+            model_uncertainty=self.detection.model_uncertainty, noise_aware=self.state_filter is not None,
+            false_alarm_rate=self.detection.false_alarm_rate, glr_threshold=self.detection.glr_threshold),
             law.params, float(law.T_m))
 
     @property

@@ -146,3 +146,18 @@ def test_the_master_refuses_an_out_of_range_setting_before_running(tmp_path, cap
     assert main([str(path), "--controllers", "ftmpc", "--out", str(tmp_path / "o"), "--no-plots"]) == 2
     err = capsys.readouterr().err
     assert "horizon = 0 is outside its declared range [1, 1000]" in err and not (tmp_path / "o").exists()
+
+
+def test_the_detectors_tuning_is_one_group_of_the_controller_settings():
+    """DetectorSettings is the detect_* settings of ControllerSettings, no more, no less, at their defaults; the
+    supervisor and the controller FMUs take the group, not loose values (issue 28)."""
+    from dataclasses import fields as dc_fields
+
+    from fmu_controller.settings import DETECT_PREFIX, ControllerSettings, DetectorSettings
+    from fmu_controller.supervisor import Supervisor
+
+    group = [DETECT_PREFIX + f.name for f in dc_fields(DetectorSettings)]
+    assert group == [f.name for f in dc_fields(ControllerSettings) if f.name.startswith(DETECT_PREFIX)]
+    tuned = ControllerSettings(detect_false_alarm_rate=0.5, detect_persistence=7)
+    assert DetectorSettings.of(tuned).false_alarm_rate == 0.5 and DetectorSettings.of(tuned).persistence == 7
+    assert Supervisor(law=None).detection == DetectorSettings.of(ControllerSettings())

@@ -52,7 +52,7 @@ from fmu_common.sensor_settings import CHANNELS, SensorSettings, is_ideal
 from fmu_common.slave import InputError, SafeSlave
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.estimation.state_filter import StateFilter
-from fmu_controller.settings import ControllerSettings
+from fmu_controller.settings import ControllerSettings, DetectorSettings
 from fmu_controller.signals import Measurement
 from fmu_controller.supervisor import Supervisor
 
@@ -153,21 +153,19 @@ class ControllerSlave(SafeSlave):
                + RUDDER_SENSOR_SIGMAS * sensors.rudder_noise)      # a noisy sensor reads a rudder at its limit beyond it
         self._rudder_range = (params.delta_R_min - tol, params.delta_R_max + tol)
         rudder_std = math.sqrt(sensors.rudder_noise ** 2 + sensors.rudder_quantum ** 2 / 12.0)
+        tuning = DetectorSettings.of(self)
         detector = RudderStuckDetector(delta_min=params.delta_R_min, delta_max=params.delta_R_max,
-                                       threshold=self.detect_threshold, persistence=int(self.detect_persistence),
+                                       threshold=tuning.threshold, persistence=tuning.persistence,
                                        noise_std=rudder_std, bias_bound=abs(sensors.rudder_bias),
-                                       shift=float(self.detect_rudder_shift),
-                                       false_alarm_rate=float(self.detect_false_alarm_rate),
-                                       cusum_h=float(self.detect_cusum_threshold), sample_time=float(self.sample_time))
+                                       shift=tuning.rudder_shift, false_alarm_rate=tuning.false_alarm_rate,
+                                       cusum_h=tuning.cusum_threshold, sample_time=float(self.sample_time))
         state_filter = None
         if not is_ideal(sensors):
             state_filter = StateFilter(sensors, params, float(self.sample_time), float(self.Tm),
                                        (self.d_bar_X, self.d_bar_Y, self.d_bar_N),
                                        2 if getattr(self, "delay_compensation", True) else 1)
         self._supervisor = Supervisor(self.make_law(), self.fault_info, bool(self.fault_tolerant), detector,
-                                      model_uncertainty=float(self.detect_model_uncertainty),
-                                      state_filter=state_filter, false_alarm_rate=float(self.detect_false_alarm_rate),
-                                      glr_threshold=float(self.detect_glr_threshold))
+                                      state_filter=state_filter, detection=tuning)
         if detector.cusum is not None:
             self.info(f"rudder CUSUM: residual std {rudder_std:.4g} rad, band {abs(sensors.rudder_bias):.4g} rad, "
                       f"threshold h = {detector.cusum.h:.4g} ({self._rate(detector):.3g} false alarms per hour)")
