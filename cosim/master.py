@@ -28,7 +28,7 @@ from cosim.cli.options import (
     select_run,
 )
 from cosim.cli.results import run_and_write
-from cosim.cli.settings import check_settings, parse_settings
+from cosim.cli.set_option import check_settings, parse_settings
 from cosim.config.case import COUPLINGS
 from cosim.config.errors import ConfigError
 from cosim.studies.run.case_run import system_runner

@@ -71,12 +71,12 @@ def _seed(text: str) -> int:
 def select_run(args: argparse.Namespace, default_out: Callable[[Any], Path]):
     """(case, chosen controllers, output folder, parameter overrides) from the shared options.
 
-    ``--set`` values (:mod:`cosim.cli.settings`) are in the case (other instances) and the overrides
-    (the controller instance); check them against the FMUs with ``cosim.cli.settings.check_settings``
+    ``--set`` values (:mod:`cosim.cli.set_option`) are in the case (other instances) and the overrides
+    (the controller instance); check them against the FMUs with ``cosim.cli.set_option.check_settings``
     once they are built. Raises CommandError(2, ...) for a bad case or scenario file, unknown
     controllers, a bad --set or a bad --out.
     """
-    from cosim.cli.settings import apply_settings, parse_settings
+    from cosim.cli.set_option import apply_settings, parse_settings
 
     try:
         case = load_case(args.case)

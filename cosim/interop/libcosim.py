@@ -43,7 +43,7 @@ from cosim.cli.options import (
     command,
     select_run,
 )
-from cosim.cli.settings import check_settings, parse_settings
+from cosim.cli.set_option import check_settings, parse_settings
 from cosim.config.case import CASES_DIR
 from cosim.config.errors import CaseError, ScenarioError
 from cosim.engine.loop import DeferredInterrupt
