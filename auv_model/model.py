@@ -138,11 +138,11 @@ def B_tau_c(u, p: AUVParameters = TABLE1):
     return o.matrix([[1.0, p.X_uud * u2], [0.0, p.Y_uud * u2], [0.0, p.N_uud * u2]])
 
 
-def tau_c(u, T_m, alpha, p: AUVParameters = TABLE1):
+def tau_c(u, Tm, alpha, p: AUVParameters = TABLE1):
     """Known force of the main thruster at T3 = Tm and the rudder stuck at alpha, eq. (9)."""
-    o = _ops(u, T_m, alpha)
+    o = _ops(u, Tm, alpha)
     u2 = u * u
-    return o.vector([T_m + p.X_uud * u2 * alpha, p.Y_uud * u2 * alpha, p.N_uud * u2 * alpha])
+    return o.vector([Tm + p.X_uud * u2 * alpha, p.Y_uud * u2 * alpha, p.N_uud * u2 * alpha])
 
 
 def tau_from_Theta(u, Theta, p: AUVParameters = TABLE1):

@@ -285,7 +285,6 @@ class BacksteppingFTC:
 
     # the Law protocol (fmu_controller.signals.Law); the command acts two samples after its measurement
     params = property(lambda self: self.p)
-    T_m = property(lambda self: self.Tm)
     sample_time = property(lambda self: self.T)
     command_delay = 2
 

@@ -162,11 +162,6 @@ class MPCSettings(ControllerSettings):
             raise ValueError("all MPC weights must be > 0")
 
     @property
-    def T_m(self) -> float:
-        """T3 = Tm [N] (eq. 7), as the law's equations name it."""
-        return self.Tm
-
-    @property
     def d_bar(self) -> tuple[float, float, float]:
         """The disturbance bound per channel [N, N, N m] (eq. 3): (d_bar_X, d_bar_Y, d_bar_N)."""
         return (self.d_bar_X, self.d_bar_Y, self.d_bar_N)

@@ -61,7 +61,7 @@ class Law(Protocol):
 
     params: "AUVParameters"
     """the prediction model's parameters"""
-    T_m: float
+    Tm: float
     """the main thruster's command [N]"""
     sample_time: float
     """[s]"""

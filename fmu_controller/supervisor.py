@@ -41,7 +41,7 @@ class Supervisor:
     fault_tolerant: bool = True
     detector: RudderStuckDetector = field(default_factory=RudderStuckDetector)
     thrusters: EffectivenessEstimator | None = None
-    """None: made at the first sample on the law's prediction model, T_m and timing (:class:`Law`)"""
+    """None: made at the first sample on the law's prediction model, Tm and timing (:class:`Law`)"""
     state_filter: StateFilter | None = None
     detection: DetectorSettings = field(default_factory=DetectorSettings.of)
     """the detectors' tuning; the thruster detector takes its model uncertainty, false-alarm rate and GLR
@@ -96,7 +96,7 @@ class Supervisor:
             sample_time=float(law.sample_time), command_delay=int(law.command_delay),
             model_uncertainty=self.detection.model_uncertainty, noise_aware=self.state_filter is not None,
             false_alarm_rate=self.detection.false_alarm_rate, glr_threshold=self.detection.glr_threshold),
-            law.params, float(law.T_m))
+            law.params, float(law.Tm))
 
     @property
     def effectiveness_estimate(self) -> tuple[float, float]:

@@ -58,7 +58,7 @@ def case2_turn_run(stop: float = 22.0) -> pd.DataFrame:
                lambda s: 0.0 if s[0] <= 55 else -math.pi / 2, None)
 
 
-def replay(df: pd.DataFrame, estimator, T_m: float = T_M, rudder_known=True):
+def replay(df: pd.DataFrame, estimator, Tm: float = T_M, rudder_known=True):
     """Feed a run to an estimator as the controller would; yields (row, estimator) per sample."""
     delta_prev = 0.0
     for row in df.itertuples(index=False):
@@ -68,7 +68,7 @@ def replay(df: pd.DataFrame, estimator, T_m: float = T_M, rudder_known=True):
         else:
             estimator.update(nu, delta_prev)
         yield row, estimator
-        estimator.published([row.T1, row.T2, T_m, row.delta_R_cmd])
+        estimator.published([row.T1, row.T2, Tm, row.delta_R_cmd])
         delta_prev = row.delta_R_applied
 
 

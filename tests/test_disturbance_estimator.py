@@ -15,7 +15,7 @@ U = 2.718                       # case 1 cruise speed at Tm = 50 N [m/s]
 
 
 def _estimates(df, params=TABLE1, settings=DisturbanceEstimatorSettings()):
-    est = DisturbanceEstimator(settings, params, T_m=T_M)
+    est = DisturbanceEstimator(settings, params, Tm=T_M)
     t, d = [], []
     for row, e in replay(df, est):
         t.append(row.time)
@@ -89,7 +89,7 @@ def test_model_30pct_off_the_target_from_the_estimate_balances_the_true_plant():
 
 def test_error_bound_decays_with_the_filter_pole_and_covers_a_drift():
     s = DisturbanceEstimatorSettings(d_persistent_bar=(4.0, 4.0, 4.0), d_rate_bar=(0.0, 0.5, 0.0))
-    est = DisturbanceEstimator(s, T_m=T_M)
+    est = DisturbanceEstimator(s, Tm=T_M)
     nu = np.array([U, 0.0, 0.0])
     n = 300
     for _ in range(n + 1):
@@ -106,7 +106,7 @@ def test_error_bound_decays_with_the_filter_pole_and_covers_a_drift():
 
 def test_state_round_trip_continues_identically():
     df = case1_run(stuck=True, bias=BIAS)
-    a, b = DisturbanceEstimator(T_m=T_M), DisturbanceEstimator(T_m=T_M)
+    a, b = DisturbanceEstimator(Tm=T_M), DisturbanceEstimator(Tm=T_M)
     rows = list(df.itertuples(index=False))
     gen = replay(df.iloc[:200], a)
     for _ in gen:

@@ -11,7 +11,7 @@ BIAS = (0.0, 1.0, 3.0)
 
 
 def _run(df, settings=EffectivenessEstimatorSettings(), rudder_known=True):
-    est = EffectivenessEstimator(settings, T_m=T_M)
+    est = EffectivenessEstimator(settings, Tm=T_M)
     hist = [(row.time, *e.estimate, *e.observable) for row, e in replay(df, est, rudder_known=rudder_known)]
     return np.array(hist), est
 
@@ -68,7 +68,7 @@ def test_an_idle_thruster_cannot_be_observed_and_its_estimate_freezes():
 
 def test_state_round_trip_continues_identically():
     df = case1_run(stuck=True, T2_effectiveness=0.5)
-    a, b = EffectivenessEstimator(T_m=T_M), EffectivenessEstimator(T_m=T_M)
+    a, b = EffectivenessEstimator(Tm=T_M), EffectivenessEstimator(Tm=T_M)
     for _ in replay(df.iloc[:170], a):
         pass
     b.load(a.to_dict())
@@ -126,7 +126,7 @@ def test_a_thruster_at_its_limit_counts_as_excited_for_exactly_limit_grace_sampl
     """T1 moving (+-20 N, well above excitation_std) and then held at +50 N: excited on the first
     ``limit_grace`` samples its acting command is at the limit, not on the next one."""
     settings = EffectivenessEstimatorSettings(limit_grace=grace)
-    est = EffectivenessEstimator(settings, T_m=T_M)
+    est = EffectivenessEstimator(settings, Tm=T_M)
     commands = [20.0 * (-1) ** k for k in range(100)] + [50.0] * 60
     acting = [0.0] * settings.command_delay + commands          # CommandHistory: published -> acts `delay` later
     nu = np.array([1.5, 0.0, 0.0])
@@ -150,12 +150,12 @@ def test_a_restored_state_keeps_the_count_of_samples_at_the_limit():
     ends on the same sample in both (the count is part of the FMU state)."""
     commands = [20.0 * (-1) ** k for k in range(100)] + [50.0] * 60
     nu = np.array([1.5, 0.0, 0.0])
-    a = EffectivenessEstimator(T_m=T_M)
+    a = EffectivenessEstimator(Tm=T_M)
     b = None
     seen = {"a": [], "b": []}
     for k, T1 in enumerate(commands):
         if k == 112:
-            b = EffectivenessEstimator(T_m=T_M)
+            b = EffectivenessEstimator(Tm=T_M)
             b.load(a.to_dict())
         for name, est in (("a", a), ("b", b)):
             if est is None:
@@ -169,7 +169,7 @@ def test_a_restored_state_keeps_the_count_of_samples_at_the_limit():
 @pytest.mark.parametrize("nu, delta", [([np.nan, 0.0, 0.0], 0.0), ([1.5, np.inf, 0.0], 0.0),
                                        ([np.inf, -np.inf, 0.0], 0.0), ([1.5, 0.0, 0.0], np.nan)])
 def test_a_non_finite_measurement_is_refused_and_changes_nothing(nu, delta):
-    est = EffectivenessEstimator(T_m=T_M)
+    est = EffectivenessEstimator(Tm=T_M)
     est.update(0.0, [1.5, 0.0, 0.0], 0.0)
     before = json.dumps(est.to_dict())           # (NaN detection times compare equal as text)
     with pytest.raises(ValueError, match="finite"):

@@ -106,20 +106,20 @@ def test_model_helpers_scale_the_thruster_columns():
 
 
 # ---------------------------------------------------------------- FTMPC in process
-def _loop(fault, tolerant=True, info="oracle", stop=6.0, T_m=50.0, horizon=10, dist=EQ38, psi_ref=0.0, x0=0.0):
-    law = TubeMPC(MPCSettings(horizon=horizon, Tm=T_m))
+def _loop(fault, tolerant=True, info="oracle", stop=6.0, Tm=50.0, horizon=10, dist=EQ38, psi_ref=0.0, x0=0.0):
+    law = TubeMPC(MPCSettings(horizon=horizon, Tm=Tm))
     plant = AUVPlantModel(disturbance=dist)
     if x0:
         from fmu_controller.mpc.lateral import steady_surge_speed
-        plant.state = np.array([x0, 0.0, 0.0, steady_surge_speed(T_m, TABLE1), 0.0, 0.0])
+        plant.state = np.array([x0, 0.0, 0.0, steady_surge_speed(Tm, TABLE1), 0.0, 0.0])
     ref = psi_ref if callable(psi_ref) else (lambda s: psi_ref)
-    return run(Supervisor(law, info, tolerant), plant, stop, T_m, ref, fault), law
+    return run(Supervisor(law, info, tolerant), plant, stop, Tm, ref, fault), law
 
 
 def test_ftmpc_turns_90_deg_with_a_dead_T1_and_a_healthy_rudder():
     # case 2's turn (eq. 39) flown from x = 45 m at the steady speed; T1 dies at 0.5 s, before the turn
     ref = lambda s: 0.0 if s[0] <= 55 else -math.pi / 2
-    df, law = _loop(Fault(time=0.5, T1_effectiveness=0.0), stop=9.0, T_m=70.0, horizon=20, dist=EQ40,
+    df, law = _loop(Fault(time=0.5, T1_effectiveness=0.0), stop=9.0, Tm=70.0, horizon=20, dist=EQ40,
                     psi_ref=ref, x0=45.0)
     t, e = df["time"].to_numpy(), np.abs(heading_error_deg(df))
     assert df["psi_ref"].iloc[-1] == -math.pi / 2 and df["psi_ref"].iloc[0] == 0.0    # the turn happened

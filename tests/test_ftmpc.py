@@ -78,10 +78,10 @@ def test_prediction_model_matches_independent_integration(law):
     np.testing.assert_allclose(lin.A @ z0 + lin.B @ Theta[list(HEALTHY_INPUTS)] + lin.c, ref, atol=1e-6)
 
 
-def _loop(tolerant, fault_info="oracle", fault=CASE1_FAULT, stop=8.0, horizon=10, T_m=50.0, psi_ref=0.0, dist=EQ38):
-    sup = Supervisor(TubeMPC(MPCSettings(horizon=horizon, Tm=T_m)), fault_info, tolerant)
+def _loop(tolerant, fault_info="oracle", fault=CASE1_FAULT, stop=8.0, horizon=10, Tm=50.0, psi_ref=0.0, dist=EQ38):
+    sup = Supervisor(TubeMPC(MPCSettings(horizon=horizon, Tm=Tm)), fault_info, tolerant)
     ref = (lambda s: psi_ref) if not callable(psi_ref) else psi_ref
-    return run(sup, AUVPlantModel(disturbance=dist), stop, T_m, ref, fault)
+    return run(sup, AUVPlantModel(disturbance=dist), stop, Tm, ref, fault)
 
 
 def test_ftmpc_holds_heading_without_fault():
@@ -121,7 +121,7 @@ def test_detector_never_fires_on_a_healthy_run(case):
         df = _loop(True, "detect", fault=None, stop=6.0)
     else:
         dist = EQ40
-        df = _loop(True, "detect", fault=None, stop=25.0, horizon=20, T_m=70.0, dist=dist,
+        df = _loop(True, "detect", fault=None, stop=25.0, horizon=20, Tm=70.0, dist=dist,
                    psi_ref=lambda s: 0.0 if s[0] <= 55 else -math.pi / 2)
         assert heading_error_deg(df)[-1] == pytest.approx(0.0, abs=1.0)  # the turn happened
     assert not df["fault_detected"].any()
@@ -210,9 +210,9 @@ def test_saved_state_continues_the_same_loop():
 
 
 # ---------------------------------------------------------------- actuator sets (MPCSettings.actuators)
-def _actuator_loop(actuators, tolerant, fault=CASE1_FAULT, stop=5.0, T_m=50.0):
-    sup = Supervisor(TubeMPC(MPCSettings(horizon=10, Tm=T_m, actuators=actuators)), "oracle", tolerant)
-    return run(sup, AUVPlantModel(disturbance=EQ38), stop, T_m, lambda s: 0.0, fault)
+def _actuator_loop(actuators, tolerant, fault=CASE1_FAULT, stop=5.0, Tm=50.0):
+    sup = Supervisor(TubeMPC(MPCSettings(horizon=10, Tm=Tm, actuators=actuators)), "oracle", tolerant)
+    return run(sup, AUVPlantModel(disturbance=EQ38), stop, Tm, lambda s: 0.0, fault)
 
 
 def test_rudder_only_mpc_never_commands_the_thrusters_and_loses_the_heading_after_the_fault():

@@ -111,8 +111,8 @@ class DisturbanceEstimator(ResidualEstimator):
     """
 
     def __init__(self, settings: DisturbanceEstimatorSettings = DisturbanceEstimatorSettings(),
-                 params: AUVParameters = TABLE1, T_m: float = 0.0):
-        super().__init__(settings, params, T_m)
+                 params: AUVParameters = TABLE1, Tm: float = 0.0):
+        super().__init__(settings, params, Tm)
         self.d_hat = np.zeros(3)
         self.d_inst = np.zeros(3)
         self.error_bound = np.array(settings.d_persistent_bar, dtype=float)

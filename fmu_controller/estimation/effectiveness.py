@@ -149,8 +149,8 @@ class EffectivenessEstimator(ResidualEstimator):
     """
 
     def __init__(self, settings: EffectivenessEstimatorSettings = EffectivenessEstimatorSettings(),
-                 params: AUVParameters = TABLE1, T_m: float = 0.0):
-        super().__init__(settings, params, T_m)
+                 params: AUVParameters = TABLE1, Tm: float = 0.0):
+        super().__init__(settings, params, Tm)
         self.P_max = np.diag(np.asarray(settings.P0, dtype=float))
         self.theta = np.zeros(4)
         self.P = self.P_max.copy()

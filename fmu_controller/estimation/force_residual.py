@@ -131,10 +131,10 @@ class ResidualEstimator:
     parameters ``p``, the one-step :class:`ForceResidual`, the :class:`CommandHistory` of the published
     commands and the previous measurement ``nu_prev``."""
 
-    def __init__(self, settings, params: AUVParameters, T_m: float):
+    def __init__(self, settings, params: AUVParameters, Tm: float):
         self.s, self.p = settings, params
         self.residual = ForceResidual(params, settings.sample_time, settings.rk4_substeps)
-        self.commands = CommandHistory(settings.command_delay, (0.0, 0.0, T_m, 0.0))
+        self.commands = CommandHistory(settings.command_delay, (0.0, 0.0, Tm, 0.0))
         self.nu_prev: np.ndarray | None = None
 
     def published(self, Theta_cmd) -> None:

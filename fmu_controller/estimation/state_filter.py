@@ -94,7 +94,7 @@ class StateFilter:
         The prediction model.
     sample_time : float
         T [s].
-    T_m : float
+    Tm : float
         Main-thruster force assumed before the first command [N].
     d_bar : (3,)
         Disturbance bounds [N, N, N m] (process noise).
@@ -105,7 +105,7 @@ class StateFilter:
     """
 
     def __init__(self, sensors: SensorSettings, params: AUVParameters = TABLE1, sample_time: float = 0.01,
-                 T_m: float = 0.0, d_bar=(0.5, 0.3, 0.5), command_delay: int = 2, substeps: int = 2,
+                 Tm: float = 0.0, d_bar=(0.5, 0.3, 0.5), command_delay: int = 2, substeps: int = 2,
                  effectiveness_rate: float = 0.03, effectiveness_std0: float = 0.02):
         if not sample_time > 0 or substeps < 1:
             raise ValueError(f"need sample_time > 0 and substeps >= 1, got {sample_time}, {substeps}")
@@ -138,7 +138,7 @@ class StateFilter:
         self.P0 = np.diag([max(R["x"], 1e-6), max(R["y"], 1e-6), max(R["psi"], 1e-8), max(R["u"], 1e-8),
                            max(R["v"], 1e-8), max(R["r"], 1e-8)] + list(d_floor ** 2 * 100.0)
                           + [max(sensors.yaw_rate_bias ** 2, 1e-12)] + [effectiveness_std0 ** 2] * 2 + [0.25] * 2)
-        self.commands = CommandHistory(command_delay, (0.0, 0.0, T_m, 0.0))
+        self.commands = CommandHistory(command_delay, (0.0, 0.0, Tm, 0.0))
         self._step = self._make_step(params, T, substeps)
         self._meas = self._make_measurement()
         self.s = np.zeros(N)

@@ -32,12 +32,12 @@ STUCK_RUDDER_INPUTS = (0, 1)
 """Indices into Theta of Theta_f = [T1, T2] (eq. 11), optimised under a rudder-stuck fault."""
 
 
-def steady_surge_speed(T_m: float, p: AUVParameters) -> float:
-    """Surge speed where T_m balances damping: T_m = -(X_u + X_|u|u |u|) u (eqs. 3, 9 with v = r = 0)."""
+def steady_surge_speed(Tm: float, p: AUVParameters) -> float:
+    """Surge speed where Tm balances damping: Tm = -(X_u + X_|u|u |u|) u (eqs. 3, 9 with v = r = 0)."""
     a, b = -p.X_uu, -p.X_u
     if a == 0:
-        return T_m / b
-    return float((-b + np.sqrt(b * b + 4 * a * T_m)) / (2 * a))
+        return Tm / b
+    return float((-b + np.sqrt(b * b + 4 * a * Tm)) / (2 * a))
 
 
 @dataclass(frozen=True)

@@ -73,7 +73,7 @@ class Kernel:
     """
 
     def __init__(self, lateral: LateralModel, tube: Tube, inputs: tuple[int, ...], lb: np.ndarray, ub: np.ndarray,
-                 T_m: float, blocking: np.ndarray, solver: ca.Function, rho_terminal: float, delay_compensation: bool):
+                 Tm: float, blocking: np.ndarray, solver: ca.Function, rho_terminal: float, delay_compensation: bool):
         m, nU = len(inputs), blocking.shape[1]
         n_w = nU + 3 + 1
         self.m, self.nU, self.n_w, self.n_q = m, nU, n_w, 6 + m
@@ -99,7 +99,7 @@ class Kernel:
         w, cost, aux_in = ca.SX.sym("w", n_w), ca.SX.sym("cost"), ca.SX.sym("aux", 7)
         Thb0, zb0, sigma = w[:m], w[nU:nU + 3], w[n_w - 1]
         Theta_opt = Thb0 + ca.mtimes(ca.DM(tube.K), aux_in[KX.z_pred] - zb0)
-        Theta = [0.0, 0.0, T_m, Theta_way[3]]  # a dead thruster 0, T3 = Tm, a stuck rudder where it is
+        Theta = [0.0, 0.0, Tm, Theta_way[3]]  # a dead thruster 0, T3 = Tm, a stuck rudder where it is
         for j, i in enumerate(inputs):
             Theta[i] = ca.fmin(ca.fmax(Theta_opt[j], lb[j]), ub[j])
         out = ca.vertcat(*Theta, ca.mtimes(A, zb0) + ca.mtimes(B, Thb0) + aux_in[KX.c],

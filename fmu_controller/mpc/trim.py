@@ -244,7 +244,7 @@ def _solver(p: AUVParameters) -> _Solver:
     return _SOLVERS[key]
 
 
-def steady_state_target(d_hat, u: float, T_m: float, fault: FaultState = FaultState(), p: AUVParameters = TABLE1,
+def steady_state_target(d_hat, u: float, Tm: float, fault: FaultState = FaultState(), p: AUVParameters = TABLE1,
                         inputs=None, weights=None, bounds=None, tol: float = 1e-3,
                         v0: float = 0.0, step_tol: float = 1e-9) -> SteadyStateTarget:
     """The least-effort trim of the lateral dynamics (sway and yaw rows of eq. 4 at r = 0, u held) with
@@ -263,7 +263,7 @@ def steady_state_target(d_hat, u: float, T_m: float, fault: FaultState = FaultSt
         Persistent disturbance [N, N, N m] (+d in eq. 3: the rows are tau + d - C nu - D nu).
     u : float
         Surge speed held over the trim [m/s].
-    T_m : float
+    Tm : float
         Main-thruster force T3 [N].
     fault : FaultState
         Known actuator state: rudder stuck at alpha, effectiveness e1, e2.
@@ -284,14 +284,14 @@ def steady_state_target(d_hat, u: float, T_m: float, fault: FaultState = FaultSt
         fraction of it.
     """
     d_hat = np.asarray(d_hat, dtype=float)
-    if d_hat.shape != (3,) or not all(math.isfinite(x) for x in (*d_hat.tolist(), u, T_m)):
-        raise ValueError(f"d_hat must be 3 finite values and u, T_m finite, got {d_hat}, {u}, {T_m}")
+    if d_hat.shape != (3,) or not all(math.isfinite(x) for x in (*d_hat.tolist(), u, Tm)):
+        raise ValueError(f"d_hat must be 3 finite values and u, Tm finite, got {d_hat}, {u}, {Tm}")
     e4 = model.effectiveness_vector(*fault.effectiveness)
     usable = usable_inputs(fault)
     chosen = list(usable if inputs is None else [i for i in inputs if i in usable])
     keep = [k for k, i in enumerate(inputs) if i in usable] if inputs is not None else list(range(len(chosen)))
     names = tuple(INPUT_NAMES[i] for i in chosen)
-    Theta = np.array([0.0, 0.0, T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
+    Theta = np.array([0.0, 0.0, Tm, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
     hw_lo, hw_hi = np.array(p.Theta_min)[chosen], np.array(p.Theta_max)[chosen]
     if not chosen:
         r = _solver(p).eval(0.0, Theta, e4, u, d_hat)[0]

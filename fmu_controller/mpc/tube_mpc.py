@@ -103,7 +103,7 @@ class TubeMPC:
     def __init__(self, settings: MPCSettings = MPCSettings(), params: AUVParameters = TABLE1):
         self.s, self.p = settings, params
         self.lateral = LateralModel(params, settings.sample_time)
-        self.u_op = steady_surge_speed(settings.T_m, params)
+        self.u_op = steady_surge_speed(settings.Tm, params)
         self.Q = np.diag([settings.q_psi, settings.q_v, settings.q_r])
         self.R_tau = np.diag([settings.r_Y, settings.r_N])
         self._full_lb, self._full_ub = np.array(params.Theta_min), np.array(params.Theta_max)
@@ -111,7 +111,7 @@ class TubeMPC:
         self.modes = {self.mode_name(healthy, (1.0,) * len(healthy)): self._make_mode(healthy),
                       "fault": self._make_mode(STUCK_RUDDER_INPUTS)}
         self._selections: dict = {}   # (rudder_stuck, e1, e2) -> (inputs, mode, its name, effectiveness4)
-        self.last_Theta = np.array([0.0, 0.0, settings.T_m, 0.0])
+        self.last_Theta = np.array([0.0, 0.0, settings.Tm, 0.0])
         self.fallbacks = 0
         self.sat_errors: deque = deque(maxlen=self._alarm_steps() + 1)   # |e_psi| while saturated
         self.last_mode = "healthy"
@@ -120,7 +120,7 @@ class TubeMPC:
             self.estimator = DisturbanceEstimator(DisturbanceEstimatorSettings(
                 sample_time=settings.sample_time, time_constant=settings.estimator_time_constant,
                 command_delay=2 if settings.delay_compensation else 1, d_rate_bar=settings.estimator_rate_bar),
-                params, settings.T_m)
+                params, settings.Tm)
         self.d_hat = np.zeros(3)
         self.target = Target()
         self._target_key: tuple | None = None     # (mode name, u, d_Y, d_N) of the last target
@@ -129,7 +129,7 @@ class TubeMPC:
 
     # the Law protocol (fmu_controller.signals.Law)
     params = property(lambda self: self.p)
-    T_m = property(lambda self: self.s.T_m)
+    Tm = property(lambda self: self.s.Tm)
     sample_time = property(lambda self: self.s.sample_time)
     command_delay = property(lambda self: 2 if self.s.delay_compensation else 1)
 
@@ -198,7 +198,7 @@ class TubeMPC:
         if not inputs:
             return Mode(tuple(inputs), None, lb, ub, np.zeros((0, 0)), blocking, eff=eff,
                          reason="no optimised input left (thrusters dead, rudder stuck)")
-        Theta0 = np.array([0.0, 0.0, s.T_m, 0.0])
+        Theta0 = np.array([0.0, 0.0, s.Tm, 0.0])
         lin = self.lateral.discretise(np.zeros(3), Theta0, self.u_op, inputs)
         Bt = self._force_map(self.u_op, inputs, eff)
         ranges = np.maximum(np.abs(full_lb), np.abs(full_ub))[list(inputs)]
@@ -226,7 +226,7 @@ class TubeMPC:
         elif s.solver == "osqp":
             opts.update({"osqp": {"verbose": False, "max_iter": s.max_iter}})
         solver = ca.conic(f"mpc_{len(inputs)}", s.solver, qp, opts)
-        kernel = Kernel(self.lateral, tube, tuple(inputs), lb, ub, s.T_m, blocking, solver,
+        kernel = Kernel(self.lateral, tube, tuple(inputs), lb, ub, s.Tm, blocking, solver,
                         s.rho_terminal, s.delay_compensation)
         return Mode(tuple(inputs), tube, lb, ub, R_Theta, blocking, kernel, eff=eff)
 
@@ -314,10 +314,10 @@ class TubeMPC:
         else:
             status = STATUS_FALLBACK
             self.fallbacks += 1
-            Theta = np.array([0.0, 0.0, s.T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
+            Theta = np.array([0.0, 0.0, s.Tm, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
             Theta[list(inputs)] = np.clip(self._fallback(mode, k.aux[KX.z_pred].copy()), mode.lb, mode.ub)
         if not np.isfinite(Theta).all():  # last line of defence: never publish NaN
-            Theta, status = np.array([0.0, 0.0, s.T_m, Theta_on_way[3]]), STATUS_FALLBACK
+            Theta, status = np.array([0.0, 0.0, s.Tm, Theta_on_way[3]]), STATUS_FALLBACK
         elif self.estimator is not None:
             if (fault.rudder_stuck or not fault.thrusters_healthy) and self._trim_status() != STATUS_SOLVED:
                 status = self._trim_status()       # the trim against d_hat (self.target.reason)
@@ -360,7 +360,7 @@ class TubeMPC:
 
     def _not_controllable(self, fault: FaultState) -> Command:
         """No yaw authority: thrusters off, the rudder where it is stuck (or centred), status 2."""
-        Theta = np.array([0.0, 0.0, self.s.T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
+        Theta = np.array([0.0, 0.0, self.s.Tm, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
         self.last_Theta = Theta
         self.sat_errors.clear()
         if self.estimator is not None:
@@ -387,7 +387,7 @@ class TubeMPC:
         inputs = list(mode.inputs)
         known = FaultState.belief(fault.rudder_stuck, fault.rudder_stuck_angle, (float(e4[0]), float(e4[1])))
         w = np.concatenate([[self.s.q_v], np.diag(mode.R_Theta)])
-        t = steady_state_target(d, u, self.s.T_m, known, self.p, inputs=inputs, weights=w,
+        t = steady_state_target(d, u, self.s.Tm, known, self.p, inputs=inputs, weights=w,
                                 bounds=(mode.tube.lb, mode.tube.ub), v0=v0, step_tol=TARGET_STEP_TOL)
         self.target = Target(np.concatenate([[0.0, t.v, 0.0], t.Theta[inputs]]), t.exists, t.reason, t.robust)
         return self.target
@@ -423,7 +423,7 @@ class TubeMPC:
         u, v, r = (float(k_) for k_ in key)
         jac = mode.kernel.jac
         jac.args[0][:] = (0.0, v, r)
-        jac.args[1][:] = (0.0, 0.0, self.s.T_m, 0.0)
+        jac.args[1][:] = (0.0, 0.0, self.s.Tm, 0.0)
         jac.args[2][0] = u
         jac()
         A = jac.res[1].reshape(3, 3, order="F")

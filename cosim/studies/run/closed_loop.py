@@ -21,7 +21,7 @@ from fmu_controller.supervisor import Supervisor
 from fmu_plant.plant import AUVPlantModel
 
 
-def run(supervisor: Supervisor, plant: AUVPlantModel, stop_time: float, T_m: float,
+def run(supervisor: Supervisor, plant: AUVPlantModel, stop_time: float, Tm: float,
         psi_ref: Callable[[np.ndarray], float], fault: Fault | None = None,
         h: float = 0.01) -> pd.DataFrame:
     """Closed loop for ``stop_time`` s; one row per sample with state, commands and diagnostics.
@@ -29,7 +29,7 @@ def run(supervisor: Supervisor, plant: AUVPlantModel, stop_time: float, T_m: flo
     ``fault``: a case's fault (:class:`cosim.config.fault.Fault`), from its ``time`` on. The oracle
     inputs (read with fault_info = "oracle") carry the fault as the plant has it.
     """
-    command = np.array([0.0, 0.0, T_m, 0.0])
+    command = np.array([0.0, 0.0, Tm, 0.0])
     applied_rudder = 0.0
     rows = []
     faulty = HEALTHY if fault is None else fault.state()

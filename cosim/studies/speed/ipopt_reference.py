@@ -95,7 +95,7 @@ class IpoptTubeMPC(TubeMPC):
             status = STATUS_FALLBACK
             self.fallbacks += 1
             Theta_sel = mode.tube.K @ z_pred
-        Theta = np.array([0.0, 0.0, s.T_m, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
+        Theta = np.array([0.0, 0.0, s.Tm, fault.rudder_stuck_angle if fault.rudder_stuck else 0.0])
         Theta[sel] = np.clip(Theta_sel, mode.lb, mode.ub)
         self.last_Theta = Theta
         return Command(float(Theta[0]), float(Theta[1]), float(Theta[2]), float(Theta[3]), cost, status)
