@@ -50,3 +50,13 @@ def test_a_new_law_is_one_row(monkeypatch):
     assert registry.controller("mpc_slow").config() == new.config()
     with pytest.raises(ValueError, match="is not one of"):
         registry.controller("nope")
+
+
+def test_a_controller_is_named_in_the_registry_only():
+    """Issue 28's measure: "mpc_all" in at most 2 non-test Python files (now: the registry alone)."""
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    spelled = sorted(str(p.relative_to(root)) for pkg in ("auv_model", "fmu_common", "fmu_plant", "fmu_controller",
+                                                          "cosim") for p in (root / pkg).rglob("*.py")
+                     if '"mpc_all"' in p.read_text() or "'mpc_all'" in p.read_text())
+    assert spelled == ["cosim/config/controllers.py"]

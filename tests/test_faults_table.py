@@ -133,3 +133,14 @@ def test_the_rudder_rules_at_one_instant():
     both = replace(at_current, rudder_stuck=True, rudder_stuck_angle=-0.1)
     assert both.held_rudder(latched, 0.4) == (True, -0.1)
     assert HEALTHY.held_rudder(None, 0.4) == (False, 0.0)
+
+
+def test_a_fault_input_is_spelled_in_the_table_and_the_c_twin_only():
+    """Issue 28's measure: the last fault input added is named in at most 5 non-test source files (now: the
+    table, and the native plant's C, whose value references are generated under the same names)."""
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    sources = [p for pkg in ("auv_model", "fmu_common", "fmu_plant", "fmu_controller", "fmu_native", "cosim")
+               for ext in ("*.py", "*.c", "*.h") for p in (root / pkg).rglob(ext)]
+    spelled = sorted(str(p.relative_to(root)) for p in sources if "rudder_stuck_at_current" in p.read_text())
+    assert spelled == ["fmu_common/faults.py", "fmu_native/plant_step.c"]
