@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.studies.paper import golden
+from cosim.studies.paper import golden_tables as golden
 from cosim.studies.run.results import run_case_into
 
 pytestmark = pytest.mark.slow

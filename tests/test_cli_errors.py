@@ -15,7 +15,7 @@ import pytest
 from cosim.engine.loop import DeferredInterrupt, RunError, run_system
 from cosim.engine.system import FmuConfig, System
 from cosim.master import main as master_main
-from cosim.cli.sweep import main as sweep_main
+from cosim.cli.sweep_command import main as sweep_main
 
 ROOT = Path(__file__).resolve().parent.parent
 HAVE_LIBCOSIM = importlib.util.find_spec("libcosimpy") is not None

@@ -27,7 +27,7 @@ def test_the_shipped_cases_compare_the_registry_s_controllers_as_it_states_them(
 
 def test_the_figures_the_sweep_analysis_the_bench_and_the_crosscheck_read_the_registry():
     from cosim.interop import crosscheck
-    from cosim.studies.speed import bench
+    from cosim.studies.speed import breakdown as bench
     from cosim.studies.figures import style as figure_style
     from cosim.studies.sweep import analysis
 

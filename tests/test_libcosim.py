@@ -15,7 +15,7 @@ from cosim.config.case import load_case
 from cosim.engine.loop import run_system
 from cosim.engine.system import build_system, validate_system
 from cosim.hosting.variables import describe
-from cosim.interop import libcosim, ssp
+from cosim.interop import libcosim_runner as libcosim, ssp
 from cosim.master import main as master_main
 from tests.fmus import build_test_fmus
 

@@ -440,7 +440,7 @@ def test_libcosim_runs_the_native_plant_ssp_like_the_master(native_fmu, fmus, tm
     pytest.importorskip("libcosimpy")
     from cosim.engine.system import validate_system
     from cosim.hosting.variables import describe
-    from cosim.interop import libcosim, ssp
+    from cosim.interop import libcosim_runner as libcosim, ssp
 
     case = ssp.native_variant(load_case("case1"))
     assert ssp.validate_ssd(ssp.write_case(case, ["ftmpc"], out_dir=tmp_path, build=False)["ftmpc"][0]) == []

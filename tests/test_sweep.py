@@ -13,7 +13,7 @@ from cosim.hosting.variables import describe
 from cosim.studies.analysis import metrics
 from cosim.studies.analysis.alarms import false_alarms
 from cosim.config import sweep_spec
-from cosim.cli import sweep as command
+from cosim.cli import sweep_command as command
 from cosim.studies.sweep import plan, runner, store
 from cosim.studies.sweep.analysis import trim_check
 
