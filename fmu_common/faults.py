@@ -22,13 +22,13 @@ A new fault kind: one row here, its model function in ``auv_model.model`` compos
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, make_dataclass
+from dataclasses import dataclass, field, make_dataclass
 from typing import Any, Callable, Optional
 
 from auv_model.parameters import TABLE1
 
 __all__ = ["FaultInput", "FAULT_INPUTS", "FAULT_KINDS", "ORACLE_PREFIX", "FaultState", "HEALTHY",
-           "declare_fault_inputs", "checked_inputs", "row", "ACTUATORS", "fault_state_class"]
+           "declare_fault_inputs", "checked_inputs", "row", "fault_state_class"]
 
 ORACLE_PREFIX = "fault_"
 """A controller's oracle input is this + the plant input it mirrors (read with fault_info = "oracle")."""
@@ -112,8 +112,6 @@ FAULT_INPUTS: tuple[FaultInput, ...] = (
 )
 """The plant's fault inputs in declaration order (the FMUs' value references follow it)."""
 
-ACTUATORS = tuple(dict.fromkeys(r.actuator for r in FAULT_INPUTS))
-"""The actuators a fault can hit, in table order: rudder, T1, T2."""
 FAULT_KINDS = tuple(r.kind or r.name for r in FAULT_INPUTS if r.case_meaning is not None)
 """The kinds of fault a case or a sweep can name (the sweep's ``fault_type`` parts)."""
 
@@ -187,7 +185,6 @@ latched angle: a law sees a rudder stuck at an angle or a free one). ``FaultStat
 rudder stuck at alpha [rad]; thruster effectiveness e_i in [0, 1] (applied T_i = e_i * command) by name."""
 HEALTHY = FaultState()
 """No fault."""
-assert [f.name for f in fields(FaultState)] == [r.name for r in FAULT_INPUTS]
 
 
 def declare_fault_inputs(slave, oracle: bool = False, rows: tuple[FaultInput, ...] = FAULT_INPUTS) -> None:
