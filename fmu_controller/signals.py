@@ -1,9 +1,15 @@
-"""Signals exchanged between the controller FMUs and the algorithms inside them."""
+"""Signals exchanged between the controller FMUs and the algorithms inside them (the fault state a law
+is given: :class:`fmu_common.faults.FaultState`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from auv_model.parameters import AUVParameters
+    from fmu_common.faults import FaultState
 
 STATUS_SOLVED = 0
 """``status`` output: the optimal control problem was solved (BFTC: always 0)."""
@@ -38,31 +44,6 @@ class Measurement:
 
 
 @dataclass(frozen=True)
-class FaultInfo:
-    """What the controller believes about its actuators.
-
-    The rudder: stuck or not, and at which angle alpha. The auxiliary thrusters: effectiveness
-    e1, e2 in [0, 1] (applied T_i = e_i * command, 0 = dead). ``rudder_stuck_at_current`` is
-    an oracle's message only ("the rudder froze now, at its measured angle"); the supervisor
-    turns it into ``rudder_stuck`` with the latched measured angle before the law sees it.
-    """
-
-    rudder_stuck: bool = False
-    alpha: float = 0.0
-    T1_effectiveness: float = 1.0
-    T2_effectiveness: float = 1.0
-    rudder_stuck_at_current: bool = False
-
-    @property
-    def effectiveness(self) -> tuple[float, float]:
-        return (float(self.T1_effectiveness), float(self.T2_effectiveness))
-
-    @property
-    def thrusters_healthy(self) -> bool:
-        return self.T1_effectiveness == 1.0 and self.T2_effectiveness == 1.0
-
-
-@dataclass(frozen=True)
 class Command:
     """A controller's output for the next sample interval."""
 
@@ -72,3 +53,23 @@ class Command:
     delta_R_cmd: float
     cost: float = 0.0
     status: int = STATUS_SOLVED
+
+
+class Law(Protocol):
+    """What the supervisor needs of a heading law (``TubeMPC``, ``BacksteppingFTC``): its step, its prediction
+    model and timing (for the thruster estimator it sets up), and its state for the FMU state."""
+
+    params: "AUVParameters"
+    """the prediction model's parameters"""
+    Tm: float
+    """the main thruster's command [N]"""
+    sample_time: float
+    """[s]"""
+    command_delay: int
+    """samples from computing a command to seeing it act in the measurements: 2 with delay compensation, else 1"""
+
+    def step(self, meas: Measurement, psi_ref: float, fault: "FaultState") -> Command: ...
+
+    def to_dict(self) -> dict: ...
+
+    def load(self, d: dict) -> None: ...

@@ -1,19 +1,19 @@
 """What happens at each controller sample, apart from FMI: fault knowledge, then the law.
 
 Shared by every controller FMU (``fmu_controller.fmus.controller``) and by in-process closed loops
-(``cosim.closed_loop``, used by the benchmark and the tests), so both run the same logic.
+(``cosim.studies.run.closed_loop``, used by the benchmark and the tests), so both run the same logic.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from auv_model.parameters import TABLE1
 
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.estimation.effectiveness import EffectivenessEstimator, EffectivenessEstimatorSettings
 from fmu_controller.estimation.state_filter import StateFilter
-from fmu_controller.settings import FAULT_INFO
-from fmu_controller.signals import Command, FaultInfo, Measurement
+from fmu_controller.settings import FAULT_INFO, DetectorSettings
+from fmu_controller.signals import Command, Law, Measurement
+from fmu_common.faults import FaultState
 
 
 @dataclass
@@ -36,19 +36,16 @@ class Supervisor:
     see them, and the thruster detector decides on the filter's estimate of e_1, e_2 and its variance.
     """
 
-    law: object
+    law: Law
     fault_info: str = "detect"
     fault_tolerant: bool = True
     detector: RudderStuckDetector = field(default_factory=RudderStuckDetector)
     thrusters: EffectivenessEstimator | None = None
-    """None: made at the first sample with T_m from the law's settings (``law.s.T_m``, else 0)"""
-    model_uncertainty: float = 0.0
-    """the thruster detector's allowance for the prediction model's gain error (``EffectivenessEstimatorSettings``)"""
+    """None: made at the first sample on the law's prediction model, Tm and timing (:class:`Law`)"""
     state_filter: StateFilter | None = None
-    false_alarm_rate: float = 0.01
-    """false alarms per hour the thruster detector's GLR threshold is set from (with a state filter) [1/h]"""
-    glr_threshold: float = 0.0
-    """the thruster detector's GLR threshold c [std]; 0: from ``false_alarm_rate``"""
+    detection: DetectorSettings = field(default_factory=DetectorSettings.of)
+    """the detectors' tuning; the thruster detector takes its model uncertainty, false-alarm rate and GLR
+    threshold from it (``EffectivenessEstimatorSettings``)"""
     oracle_latched_alpha: float | None = None
     last_valid_rudder: float = 0.0
     last_measurement: Measurement | None = None
@@ -58,8 +55,8 @@ class Supervisor:
         if self.fault_info not in FAULT_INFO:
             raise ValueError(f"fault_info = {self.fault_info!r}; use one of {', '.join(map(repr, FAULT_INFO))}")
 
-    def sample(self, meas: Measurement, psi_ref: float, oracle: FaultInfo = FaultInfo(),
-               rudder_valid: bool = True, valid: dict | None = None) -> tuple[Command, FaultInfo]:
+    def sample(self, meas: Measurement, psi_ref: float, oracle: FaultState = FaultState(),
+               rudder_valid: bool = True, valid: dict | None = None) -> tuple[Command, FaultState]:
         """One sample. ``rudder_valid`` False (a rudder sensor fault, or no fresh rudder sample): the
         measured angle is replaced by the last valid one and not fed to the detector. ``valid``: each
         sensor channel's valid flag by name (for the state filter; missing: valid)."""
@@ -83,8 +80,8 @@ class Supervisor:
             self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, known.rudder_stuck, **extra)
         else:
             e = self.thrusters.update(meas.t, (meas.u, meas.v, meas.r), meas.delta_R_meas, detected, **extra)
-            known = FaultInfo(detected, self.detector.alpha_est if detected else 0.0, float(e[0]), float(e[1]))
-        cmd = self.law.step(meas, psi_ref, known if self.fault_tolerant else FaultInfo())
+            known = FaultState.belief(detected, self.detector.alpha_est if detected else 0.0, (float(e[0]), float(e[1])))
+        cmd = self.law.step(meas, psi_ref, known if self.fault_tolerant else FaultState())
         self.detector.published(cmd.delta_R_cmd)
         self.thrusters.published((cmd.T1, cmd.T2, cmd.T3, cmd.delta_R_cmd))
         if self.state_filter is not None:
@@ -94,15 +91,12 @@ class Supervisor:
 
     def _make_thrusters(self) -> EffectivenessEstimator:
         """The thruster estimator on the law's prediction model, its Tm and its command delay."""
-        settings = getattr(self.law, "s", None)
-        T_m = getattr(self.law, "Tm", None)
-        T_m = float(T_m if T_m is not None else getattr(settings, "T_m", 0.0))
-        delay = 2 if getattr(settings, "delay_compensation", True) else 1
+        law = self.law
         return EffectivenessEstimator(EffectivenessEstimatorSettings(
-            sample_time=float(getattr(settings, "sample_time", getattr(self.law, "T", 0.01))), command_delay=delay,
-            model_uncertainty=float(self.model_uncertainty), noise_aware=self.state_filter is not None,
-            false_alarm_rate=float(self.false_alarm_rate), glr_threshold=float(self.glr_threshold)),
-            getattr(self.law, "p", None) or TABLE1, T_m)
+            sample_time=float(law.sample_time), command_delay=int(law.command_delay),
+            model_uncertainty=self.detection.model_uncertainty, noise_aware=self.state_filter is not None,
+            false_alarm_rate=self.detection.false_alarm_rate, glr_threshold=self.detection.glr_threshold),
+            law.params, float(law.Tm))
 
     @property
     def effectiveness_estimate(self) -> tuple[float, float]:
@@ -111,15 +105,12 @@ class Supervisor:
             return (1.0, 1.0)
         return (float(self.thrusters.reported[0]), float(self.thrusters.reported[1]))
 
-    def _oracle(self, meas: Measurement, oracle: FaultInfo) -> FaultInfo:
-        if oracle.rudder_stuck_at_current:
-            if self.oracle_latched_alpha is None:
-                self.oracle_latched_alpha = float(meas.delta_R_meas)
-        else:
-            self.oracle_latched_alpha = None
-        if oracle.rudder_stuck or self.oracle_latched_alpha is None:
-            return FaultInfo(oracle.rudder_stuck, oracle.alpha, oracle.T1_effectiveness, oracle.T2_effectiveness)
-        return FaultInfo(True, self.oracle_latched_alpha, oracle.T1_effectiveness, oracle.T2_effectiveness)
+    def _oracle(self, meas: Measurement, oracle: FaultState) -> FaultState:
+        """The oracle's message as a belief: a rudder stuck at its current angle becomes one stuck at the
+        measured angle of the sample the fault started (the plant's rule, :meth:`FaultState.latch`)."""
+        self.oracle_latched_alpha = oracle.latch(self.oracle_latched_alpha, meas.delta_R_meas)
+        held, angle = oracle.held_rudder(self.oracle_latched_alpha, meas.delta_R_meas)
+        return FaultState.belief(held, angle if held else oracle.rudder_stuck_angle, oracle.effectiveness)
 
     def to_dict(self) -> dict:
         return {"detector": self.detector.to_dict(), "law": self.law.to_dict(),

@@ -1,7 +1,7 @@
 """Closed-loop runs of the real plant and the shipped FTMPC, replayed through the estimators.
 
-The estimators are not yet wired into the controller, so a run is simulated once (plant model
-stepped in Python, ``cosim.studies.closed_loop`` timing: the command computed at t_k acts over
+A run is simulated once, outside the controller FMUs (plant model
+stepped in Python, ``cosim.studies.run.closed_loop`` timing: the command computed at t_k acts over
 [t_{k+1}, t_{k+2}]) and then fed sample by sample to an estimator exactly as the controller
 would: ``update`` with the measurement at t_k (nu and the rudder angle applied over
 [t_{k-1}, t_k]), then ``published`` with the command computed at t_k.
@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 
 from auv_model import TABLE1
-from cosim.studies.closed_loop import ActuatorFault, run
+from cosim.config.fault import Fault
+from cosim.studies.run.closed_loop import run
 from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
 from fmu_controller.supervisor import Supervisor
 from auv_model.disturbance import EQ38, EQ40, SinusoidalDisturbance
@@ -43,7 +44,7 @@ def case1_run(stuck: bool = True, T2_effectiveness: float = 1.0, bias=(0.0, 0.0,
               stop: float = 10.0, fault_info: str = "detect") -> pd.DataFrame:
     """Case 1 (psi_ref = 0, eq. 38, Tm = 50 N, N = 10, the paper's law) plus a constant bias; the fault (rudder stuck at
     15 deg and/or T2 at the given effectiveness) from 1.5 s, or from 0 s without the stuck rudder."""
-    fault = ActuatorFault(STUCK_AT if stuck else 0.0, alpha=ALPHA if stuck else None,
+    fault = Fault(time=STUCK_AT if stuck else 0.0, rudder_stuck_angle=ALPHA if stuck else None,
                           T2_effectiveness=T2_effectiveness)
     sup = Supervisor(TubeMPC(MPCSettings(horizon=10, Tm=T_M, disturbance_estimation=False)), fault_info, True)
     return run(sup, AUVPlantModel(disturbance=BiasedDisturbance(EQ38, bias)), stop, T_M, lambda s: 0.0, fault)
@@ -57,7 +58,7 @@ def case2_turn_run(stop: float = 22.0) -> pd.DataFrame:
                lambda s: 0.0 if s[0] <= 55 else -math.pi / 2, None)
 
 
-def replay(df: pd.DataFrame, estimator, T_m: float = T_M, rudder_known=True):
+def replay(df: pd.DataFrame, estimator, Tm: float = T_M, rudder_known=True):
     """Feed a run to an estimator as the controller would; yields (row, estimator) per sample."""
     delta_prev = 0.0
     for row in df.itertuples(index=False):
@@ -67,7 +68,7 @@ def replay(df: pd.DataFrame, estimator, T_m: float = T_M, rudder_known=True):
         else:
             estimator.update(nu, delta_prev)
         yield row, estimator
-        estimator.published([row.T1, row.T2, T_m, row.delta_R_cmd])
+        estimator.published([row.T1, row.T2, Tm, row.delta_R_cmd])
         delta_prev = row.delta_R_applied
 
 

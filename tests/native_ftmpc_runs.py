@@ -1,7 +1,7 @@
 """Closed-loop inputs of every CasADi Function the Python FTMPC evaluates, recorded for the generated C.
 
 :func:`recorded_calls` runs a supervisor (``cosim.fmus.native_ftmpc.codegen.make_supervisor``) in the
-closed loop of ``cosim.studies.closed_loop`` with every ``BufferedFunction`` evaluation recorded (its
+closed loop of ``cosim.studies.run.closed_loop`` with every ``BufferedFunction`` evaluation recorded (its
 inputs and the outputs the Python CasADi Function gave), and maps each call to the exported C function
 that stands for its Function. Two legs: case 1 (rudder stuck at 15 deg at 1.5 s, eq. 38's disturbance,
 the default offset-free law, detected fault information), then a dead T1 with the rudder stuck (oracle),
@@ -24,7 +24,8 @@ from pathlib import Path
 from auv_model.compiled import BufferedFunction
 from auv_model.disturbance import EQ38
 from cosim.fmus.native_ftmpc.codegen import BuildOptions, collect, generate, make_supervisor
-from cosim.studies.closed_loop import ActuatorFault, StuckRudder, run
+from cosim.config.fault import Fault
+from cosim.studies.run.closed_loop import run
 from fmu_plant.plant import AUVPlantModel
 
 T_M = 50.0
@@ -60,8 +61,8 @@ def recorded_calls(stop: float = 2.5, options: BuildOptions = BuildOptions(), **
     build options and (non-structural) settings; prep's and post's inputs end with the law's tube values
     (``Exported.tube``)."""
     by_name: dict[str, list] = defaultdict(list)
-    legs = [("detect", StuckRudder(1.5, math.radians(15.0))),
-            ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.0))]
+    legs = [("detect", Fault(time=1.5, rudder_stuck_angle=math.radians(15.0))),
+            ("oracle", Fault(time=0.5, rudder_stuck_angle=math.radians(10.0), T1_effectiveness=0.0))]
     for fault_info, fault in legs:
         supervisor = make_supervisor(options, **settings)
         supervisor.fault_info = fault_info
@@ -81,7 +82,7 @@ def recorded_sequence(stop: float = 3.0, options: BuildOptions = BuildOptions())
     supervisor = make_supervisor(options)
     exported = {id(src): e for e in collect(supervisor) for src in e.sources}
     with recording() as (_, order):
-        run(supervisor, AUVPlantModel(disturbance=EQ38), stop, T_M, lambda s: 0.0, StuckRudder(1.5, math.radians(15.0)))
+        run(supervisor, AUVPlantModel(disturbance=EQ38), stop, T_M, lambda s: 0.0, Fault(time=1.5, rudder_stuck_angle=math.radians(15.0)))
     samples: list = [[]]
     for key, args in order:
         e = exported[key]
@@ -96,7 +97,7 @@ def mode_data(law, mode, e: float):
     effectiveness e (``make_tube``'s arguments but w_bar)."""
     import numpy as np
     eff = np.array([e if i in (0, 1) else 1.0 for i in mode.inputs])
-    lin = law.lateral.discretise(np.zeros(3), np.array([0.0, 0.0, law.s.T_m, 0.0]), law.u_op, mode.inputs)
+    lin = law.lateral.discretise(np.zeros(3), np.array([0.0, 0.0, law.s.Tm, 0.0]), law.u_op, mode.inputs)
     Bt = law._force_map(law.u_op, mode.inputs, eff)
     return lin.A, lin.B * eff, law.Q, Bt.T @ law.R_tau @ Bt + mode.R_Theta, mode.lb, mode.ub
 

@@ -71,7 +71,7 @@ def test_after_an_fmu_was_freed_and_its_folder_deleted_the_host_imports_and_buil
         slave.doStep(0.0, 0.01)
         free(slave, folder)
         import fmu_controller.fmus.bftc, auv_model.model, fmu_common.fmi2, fmu_plant.plant
-        import cosim.studies.bench, cosim.master                     # the project's other layers too
+        import cosim.studies.speed.breakdown, cosim.master                     # the project's other layers too
         from cosim.fmus.builder import ensure_built
         built = ensure_built(force=True)
         print(json.dumps({{"bftc": fmu_controller.fmus.bftc.__file__, "built": sorted(built),
@@ -151,7 +151,7 @@ def test_the_readme_main_job_then_the_test_suite_in_one_worker(fmus, tmp_path):
         free(slave, folder)
         from cosim.fmus.builder import ensure_built
         built = ensure_built()
-        from cosim.studies.case_run import run_case
+        from cosim.studies.run.case_run import run_case
         run = run_case("case3", ["bftc"], twin=False)
         print(json.dumps({{"built": sorted(built), "rows": len(run.traces["bftc"])}}))
     ''', tmp_path, COSIM_BUILD_DIR=str(build))

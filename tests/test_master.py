@@ -12,15 +12,9 @@ from cosim.config.scenario import parse_scenario
 from cosim.engine.loop import RunError, run_system
 from cosim.engine.system import FmuConfig, System, build_system
 from cosim.master import main
-from tests.fmus import build_test_fmus
 
 ROOT = Path(__file__).resolve().parent.parent
 H = 0.01
-
-
-@pytest.fixture(scope="session")
-def test_fmus(tmp_path_factory):
-    return build_test_fmus(tmp_path_factory.mktemp("test_fmus"))
 
 
 def chain(test_fmus, events=(), stop=0.1, gain_params=None, connections=None):
@@ -239,7 +233,7 @@ def test_cli_exit_codes_from_a_real_process(tmp_path, test_fmus):
     case = write_case(tmp_path, test_fmus)
     failed = run(str(case), "--no-plots", "--quiet")
     assert failed.returncode == 1 and "error: tiny [bad]" in failed.stderr
-    assert list((tmp_path / "results").iterdir()) == []   # no results/tiny, no temporary
+    assert not (tmp_path / "results").exists()   # nothing at all: no results/tiny, no temporary (the runs come first)
     good = run(str(case), "--no-plots", "--controllers", "good")
     assert good.returncode == 0, good.stderr
     assert (tmp_path / "results" / "tiny" / "good.csv").exists()   # default: results/<case>/

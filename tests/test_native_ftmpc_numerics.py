@@ -23,7 +23,8 @@ import pytest
 
 from auv_model.compiled import BufferedFunction
 from auv_model.disturbance import EQ38
-from cosim.studies.closed_loop import ActuatorFault, StuckRudder, run
+from cosim.config.fault import Fault
+from cosim.studies.run.closed_loop import run
 
 from cosim.fmus.native import c_compiler, mingw_compiler
 from cosim.fmus.native_ftmpc.build import DAQP, LoadedFunction, compile_c, compile_driver, driver_source, run_driver
@@ -342,10 +343,10 @@ def numerics_in_c(supervisor, loaded):
 
 
 @pytest.mark.parametrize("fault_info, fault, settings", [
-    ("detect", StuckRudder(1.5, math.radians(15.0)), {}),
-    ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.0), {}),
-    ("oracle", StuckRudder(1.0, math.radians(-12.0)), {"actuators": "rudder_first", "disturbance_estimation": False}),
-    ("oracle", ActuatorFault(0.5, alpha=math.radians(10.0), T1_effectiveness=0.5), {}),
+    ("detect", Fault(time=1.5, rudder_stuck_angle=math.radians(15.0)), {}),
+    ("oracle", Fault(time=0.5, rudder_stuck_angle=math.radians(10.0), T1_effectiveness=0.0), {}),
+    ("oracle", Fault(time=1.0, rudder_stuck_angle=math.radians(-12.0)), {"actuators": "rudder_first", "disturbance_estimation": False}),
+    ("oracle", Fault(time=0.5, rudder_stuck_angle=math.radians(10.0), T1_effectiveness=0.5), {}),
 ], ids=["case1-detect", "dead-T1-stuck", "paper-law-rudder-first", "half-T1-stuck"])
 def test_the_python_law_on_the_generated_numerics_flies_the_same_closed_loop(built, fault_info, fault, settings):
     """The Python law's control flow with every CasADi evaluation done by the C library (the numpy

@@ -26,7 +26,7 @@ from cosim.engine.system import build_system
 from cosim.fmus import native
 from cosim.fmus.builder import ensure_built
 from cosim.hosting.instance import FmuError, FmuInstance
-from cosim.studies.c_host_speed import build_host, host_input
+from cosim.studies.speed.c_host_speed import build_host, host_input
 
 ROOT = Path(__file__).resolve().parent.parent
 HOST_C = ROOT / "docs" / "examples" / "native_plant_host.c"
@@ -448,7 +448,7 @@ def test_libcosim_runs_the_native_plant_ssp_like_the_master(native_fmu, fmus, tm
     pytest.importorskip("libcosimpy")
     from cosim.engine.system import validate_system
     from cosim.hosting.variables import describe
-    from cosim.interop import libcosim, ssp
+    from cosim.interop import libcosim_runner as libcosim, ssp
 
     case = ssp.native_variant(load_case("case1"))
     assert ssp.validate_ssd(ssp.write_case(case, ["ftmpc"], out_dir=tmp_path, build=False)["ftmpc"][0]) == []

@@ -144,13 +144,13 @@ class EffectivenessEstimator(ResidualEstimator):
     Per sample, in this order::
 
         est.update(t, nu, delta_R_meas, rudder_known_stuck)   # measurement at t_k
-        fault = FaultInfo(..., *est.reported)                 # what the law may use
+        fault = FaultState(..., *est.reported)                 # what the law may use
         est.published(Theta_cmd)                              # the command it publishes, shape (4,)
     """
 
     def __init__(self, settings: EffectivenessEstimatorSettings = EffectivenessEstimatorSettings(),
-                 params: AUVParameters = TABLE1, T_m: float = 0.0):
-        super().__init__(settings, params, T_m)
+                 params: AUVParameters = TABLE1, Tm: float = 0.0):
+        super().__init__(settings, params, Tm)
         self.P_max = np.diag(np.asarray(settings.P0, dtype=float))
         self.theta = np.zeros(4)
         self.P = self.P_max.copy()

@@ -42,7 +42,7 @@ from fmu_controller.mpc.qp import kernel_functions
 from fmu_controller.mpc.trim import trim_functions
 from fmu_controller.mpc.tube_mpc import TubeMPC
 from fmu_controller.settings import ACTUATOR_SETS, MPCSettings
-from fmu_controller.signals import FaultInfo
+from fmu_common.faults import FaultState
 from fmu_controller.supervisor import Supervisor
 
 __all__ = ["BuildOptions", "Exported", "TUBE_INPUTS", "make_supervisor", "tube_values", "collect", "mode_bindings",
@@ -95,7 +95,7 @@ class Exported:
     settings of the law collected from; the C function takes them after the law's inputs"""
 
 
-TUBE_INPUTS = ("K", "tube_lb", "tube_ub", "s_bar", "terminal_box", "lb", "ub", "T_m")
+TUBE_INPUTS = ("K", "tube_lb", "tube_ub", "s_bar", "terminal_box", "lb", "ub", "Tm")
 """The inputs ``prep_<mode>`` and ``post_<mode>`` take after the law's own: the tube's gain, tightened
 bounds, S_K box and terminal box, the hardware bounds of the optimised inputs and T3 = Tm (constants in the
 law's Functions, ``fmu_controller.mpc.qp.kernel_functions``)."""
@@ -122,7 +122,7 @@ def reachable_input_sets(law: TubeMPC) -> list[tuple[int, ...]]:
     for stuck in (False, True):
         for e1 in (1.0, 0.0):
             for e2 in (1.0, 0.0):
-                inputs, _ = law.select(FaultInfo(stuck, 0.0, e1, e2))
+                inputs, _ = law.select(FaultState.belief(stuck, 0.0, (e1, e2)))
                 if inputs and inputs not in found:
                     found.append(inputs)
     return found
@@ -138,18 +138,18 @@ def tube_values(law: TubeMPC, mode) -> list[np.ndarray]:
     """The values of ``TUBE_INPUTS`` for one mode of the law (column-major, flat)."""
     t = mode.tube
     return [np.asarray(v, dtype=float).ravel(order="F") for v in
-            (t.K, t.lb, t.ub, t.s_bar, t.terminal_box, mode.lb, mode.ub, [law.s.T_m])]
+            (t.K, t.lb, t.ub, t.s_bar, t.terminal_box, mode.lb, mode.ub, [law.s.Tm])]
 
 
 def _kernel_functions(law: TubeMPC, mode, name: str) -> tuple[ca.Function, ca.Function]:
     """The mode's prep and post with ``TUBE_INPUTS`` as inputs, made by the code that makes the law's own."""
     m = len(mode.inputs)
     sizes = {"K": (m, 3), "tube_lb": (m, 1), "tube_ub": (m, 1), "s_bar": (3, 1), "terminal_box": (3, 1),
-             "lb": (m, 1), "ub": (m, 1), "T_m": (1, 1)}
+             "lb": (m, 1), "ub": (m, 1), "Tm": (1, 1)}
     sym = {n: ca.SX.sym(n, *sizes[n]) for n in TUBE_INPUTS}
     tube = SimpleNamespace(K=sym["K"], lb=sym["tube_lb"], ub=sym["tube_ub"], s_bar=sym["s_bar"],
                            terminal_box=sym["terminal_box"])
-    prep, post = kernel_functions(law.lateral, tube, mode.inputs, sym["lb"], sym["ub"], sym["T_m"],
+    prep, post = kernel_functions(law.lateral, tube, mode.inputs, sym["lb"], sym["ub"], sym["Tm"],
                                   mode.kernel.nU // m, law.s.rho_terminal, law.s.delay_compensation,
                                   sym)
     return _renamed(f"prep_{name}", prep), _renamed(f"post_{name}", post)

@@ -4,10 +4,10 @@ Definitions (SI and radians inside, degrees only in the reported names ending in
 
 * heading error e_psi = ssa(plant.psi - guidance.psi_ref) (smallest signed angle);
 * "after the fault": samples with t >= the fault time, the first communication point at which
-  the scenario injects a fault into the plant (rudder_stuck or rudder_stuck_at_current set true,
-  or T1_effectiveness / T2_effectiveness set below 1; t = 0 when the scenario has no fault);
+  the scenario injects a fault into the plant (any fault input of ``fmu_common.faults``: a rudder
+  stuck, a thruster's effectiveness below 1; t = 0 when the scenario has no fault);
 * heading error RMS (``heading_error_rms_deg``): sqrt(mean(e_psi^2)) over the samples after the fault;
-* false alarms (``false_alarm``, ``false_alarms_per_hour``): :mod:`cosim.studies.alarms`;
+* false alarms (``false_alarm``, ``false_alarms_per_hour``): :mod:`cosim.studies.analysis.alarms`;
 * settling time: time after the fault until |e_psi| stays within 1 deg to the end of the run
   (None if it is outside the band at the last sample);
 * steady value: mean over the last 10 % of the samples;
@@ -44,7 +44,7 @@ heading deviation d_psi = ssa(psi - psi_twin):
 * ``max_position_deviation_m``: max distance between the run's and the twin's (x, y) from the
   fault on.
 
-Metrics that do not apply to a controller are None, not 0 (``NOT_APPLICABLE``: BFTC has no
+Metrics that do not apply to a controller are None, not 0 (the registry's ``NOT_APPLICABLE``: BFTC has no
 optimisation cost, and its status 2 is a saturation alarm of its adaptive law, not a loss of
 yaw authority, so ``cost_mean`` and ``controllable`` say nothing about it).
 """
@@ -55,8 +55,10 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from cosim.config.controllers import NOT_APPLICABLE
+
 __all__ = ["ssa", "fault_time", "controller_metrics", "thruster_detection", "fault_effect", "summarize", "format_table",
-           "SETTLE_BAND_DEG", "RECOVERY_BAND_DEG", "STEADY_WINDOW_S", "NOT_APPLICABLE"]
+           "SETTLE_BAND_DEG", "RECOVERY_BAND_DEG", "STEADY_WINDOW_S"]
 
 SETTLE_BAND_DEG = 1.0
 STEADY_FRACTION = 0.10
@@ -64,8 +66,6 @@ RECOVERY_BAND_DEG = 0.5
 """|psi - psi_twin| below this (strictly) counts as recovered [deg]"""
 STEADY_WINDOW_S = 2.0
 """the steady offset is the mean deviation over the last this many seconds [s]"""
-NOT_APPLICABLE = {"BFTC": ("cost_mean", "controllable", "not_controllable_samples")}
-"""Controller FMU -> the metrics that say nothing about it (reported as None)."""
 
 
 def ssa(angle):
@@ -254,7 +254,7 @@ def summarize(case, results: Mapping[str, Any], fault_t: Optional[float], coupli
     ``twins``: {controller: DataFrame of its fault-free twin}; each controller with a twin gets
     ``fault_effect`` (:func:`fault_effect`), the others ``fault_effect = None``.
     """
-    from cosim.studies import alarms
+    from cosim.studies.analysis import alarms
 
     twins = twins or {}
 

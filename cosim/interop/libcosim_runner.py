@@ -7,7 +7,7 @@ loads them with libcosimpy (``CosimExecution.from_ssp_file``, a scenario manager
 output directory (default ``results/<case>-libcosim/``) the same files as ``python -m
 cosim.master``: ``<controller>.csv`` with ``time`` and every output of every FMU as
 ``<instance>.<variable>`` at every communication point (t = 0 included), ``summary.json`` and the
-figures, so :mod:`cosim.studies.metrics` and :mod:`cosim.studies.plots` read either engine's results.
+figures, so :mod:`cosim.studies.analysis.metrics` and :mod:`cosim.studies.figures.plots` read either engine's results.
 
 What libcosim does (its fixed-step algorithm, libcosim 0.11): the FMUs are stepped in parallel
 from the outputs of the previous communication point, which is the master's ``jacobi``
@@ -43,7 +43,7 @@ from cosim.cli.options import (
     command,
     select_run,
 )
-from cosim.cli.settings import check_settings, parse_settings
+from cosim.cli.set_option import check_settings, parse_settings
 from cosim.config.case import CASES_DIR
 from cosim.config.errors import CaseError, ScenarioError
 from cosim.engine.loop import DeferredInterrupt
@@ -298,14 +298,15 @@ def main(args) -> int:
 
 
 def _run_all(case, chosen, systems, files, out_dir, args) -> int:
-    from cosim.cli.results import write_runs
-    def run_one(c: str, bar):
-        return run_ssp(files[c][0], files[c][1] if systems[c].scenario is not None else None, systems[c],
-                       progress=bar.update if bar is not None else None,
-                       log_level="ERROR" if args.quiet else "WARNING")
+    from cosim.cli.results import run_and_write
 
-    return write_runs(case, chosen, systems, run_one, out_dir, coupling="jacobi", fault_info=args.fault_info,
-                      plots=not args.no_plots, quiet=args.quiet, engine="libcosim", failures=(LibcosimError,))
+    def run_one(system, c: str, twin: bool, progress):
+        return run_ssp(files[c][0], files[c][1] if systems[c].scenario is not None else None, systems[c],
+                       progress=progress, log_level="ERROR" if args.quiet else "WARNING")
+
+    return run_and_write(case, chosen, systems, run_one, out_dir, coupling="jacobi", fault_info=args.fault_info,
+                         plots=not args.no_plots, quiet=args.quiet, twin=False, engine="libcosim",
+                         failures=(LibcosimError,))
 
 
 if __name__ == "__main__":

@@ -22,7 +22,8 @@ import pandas as pd
 
 from auv_model import TABLE1
 from cosim import ROOT
-from cosim.studies.runs import CaseResults, read_results, run_case_into
+from cosim.config.controllers import ALL_ACTUATOR_MPC
+from cosim.studies.run.results import CaseResults, read_results, run_case_into
 from fmu_controller.mpc.lateral import steady_surge_speed
 
 REPORT = ROOT / "docs" / "reproduction.md"
@@ -234,7 +235,7 @@ def paper_vs_ours_table(paper: CaseResults, ours: CaseResults) -> str:
 def smaller_effect(r: CaseResults) -> bool:
     """FTMPC's max heading deviation from its twin below both MPCs'."""
     ft = fe(r, "ftmpc", "max_heading_deviation_deg")
-    others = [fe(r, c, "max_heading_deviation_deg") for c in ("mpc", "mpc_all") if c in r.summary["controllers"]]
+    others = [fe(r, c, "max_heading_deviation_deg") for c in ("mpc", ALL_ACTUATOR_MPC) if c in r.summary["controllers"]]
     return ft is not None and all(o is not None and ft < o for o in others)
 
 
@@ -283,8 +284,9 @@ thrust figure implies (see the arithmetic), 5 is beyond what the thrusters can b
 
 
 def rudder_sensitivity() -> str:
-    """Case 1 (detect) with stronger rudders, in-process (cosim.studies.closed_loop, the same code as the FMUs)."""
-    from cosim.studies.closed_loop import StuckRudder, heading_error_deg, run
+    """Case 1 (detect) with stronger rudders, in-process (cosim.studies.run.closed_loop, the same code as the FMUs)."""
+    from cosim.config.fault import Fault
+    from cosim.studies.run.closed_loop import heading_error_deg, run
     from fmu_controller.mpc.tube_mpc import MPCSettings, TubeMPC
     from fmu_controller.supervisor import Supervisor
     from auv_model.disturbance import EQ38 as eq38
@@ -299,7 +301,7 @@ def rudder_sensitivity() -> str:
                           params=p)                  # the cases' law: the paper's
             sup = Supervisor(law, "detect", tolerant)
             df = run(sup, AUVPlantModel(params=p, disturbance=eq38), 10.0, 50.0, lambda s: 0.0,
-                     StuckRudder(1.5, math.radians(15.0)))
+                     Fault(time=1.5, rudder_stuck_angle=math.radians(15.0)))
             e = heading_error_deg(df)
             after = df["time"].to_numpy() >= 1.5
             rows.append(f"| {k:g} | {label} | {np.max(np.abs(e[after])):.3g} deg | {e[-1]:.3g} deg | "
@@ -370,7 +372,7 @@ paper's), each against its own fault-free twin.
     parts.append("""## Sensitivity: a stronger rudder (not the paper's model)
 
 The size of the fault's effect hangs on the rudder coefficients the paper omits. Case 1 with
-`fault_info = detect`, Y_uud and N_uud scaled together (run in-process by `cosim.studies.closed_loop`
+`fault_info = detect`, Y_uud and N_uud scaled together (run in-process by `cosim.studies.run.closed_loop`
 with the same code the FMUs bundle; the controller's model is given the same parameters):
 
 """ + rudder_sensitivity() + """
@@ -394,16 +396,16 @@ all-actuator MPC hold it until the stuck rudder's side force drives a sway whose
   paper's MPC's in all three; in case 3 the fault comes in an LOS corner that FTMPC and the
   all-actuator MPC both fly on saturated thrusters, so the peak is set by the shifted corner
   ({fmt(fe(o['case3'], 'ftmpc', 'max_heading_deviation_deg'), 'deg')} vs
-  {fmt(fe(o['case3'], 'mpc_all', 'max_heading_deviation_deg'), 'deg')}); FTMPC's steady offset is the smaller one in every
+  {fmt(fe(o['case3'], ALL_ACTUATOR_MPC, 'max_heading_deviation_deg'), 'deg')}); FTMPC's steady offset is the smaller one in every
   case ({", ".join(fmt(fe(o[c], 'ftmpc', 'steady_offset_deg'), 'deg') for c in o)} vs the all-actuator MPC's
-  {", ".join(fmt(fe(o[c], 'mpc_all', 'steady_offset_deg'), 'deg') for c in o)}).
+  {", ".join(fmt(fe(o[c], ALL_ACTUATOR_MPC, 'steady_offset_deg'), 'deg') for c in o)}).
 * Not reproduced: the size of FTMPC's own excursion (8 deg, 0.4 m, saturated thrusters in case 1)
   and the paper's timeline in case 2: the first follows from the rudder coefficients the paper
   does not give (with Prestero's values the stuck rudder is weak), the second from the paper's own
   parameters (arithmetic above). Case 2's position error returns to 0 only with the LOS variant
   (a heading rule has no cross-track feedback).
 * Honest finding of ours: the fault-unaware MPC over all actuators already limits the damage to
-  a steady offset of {", ".join(fmt(fe(o[c], 'mpc_all', 'steady_offset_deg'), 'deg') for c in o)} (cases 1-3),
+  a steady offset of {", ".join(fmt(fe(o[c], ALL_ACTUATOR_MPC, 'steady_offset_deg'), 'deg') for c in o)} (cases 1-3),
   because T1, T2 act by feedback; the paper's baseline does not have them. It never returns
   within 0.5 deg of its twin in cases 2 and 3; FTMPC does.
 * Faster than the paper: our iteration time is far below the 10 ms sampling period.
@@ -423,7 +425,7 @@ def readme_table(results: dict[str, dict[str, CaseResults]]) -> str:
          f"{lost_after(o['case1'].traces['mpc'], f1, 5.0):.3g} deg 5 s after, {fmt(c1['mpc']['final_heading_error_deg'], 'deg')} at 10 s"),
         ("case1 FTMPC peak heading after the fault", "8 deg", fmt(c1["ftmpc"]["max_abs_heading_error_after_fault_deg"], "deg")),
         ("case1 fault effect FTMPC / MPC / MPC (all actuators)", "-",
-         " / ".join(fmt(fe(o["case1"], k, "max_heading_deviation_deg"), "", 3) for k in ("ftmpc", "mpc", "mpc_all")) + " deg"),
+         " / ".join(fmt(fe(o["case1"], k, "max_heading_deviation_deg"), "", 3) for k in ("ftmpc", "mpc", ALL_ACTUATOR_MPC)) + " deg"),
         ("case2 conventional MPC 12 s", "-100 deg", fmt(at_e(o["case2"].traces["mpc"], 12.0), "deg")),
         ("case2 FTMPC final heading error", "0 deg", fmt(c2["ftmpc"]["final_heading_error_deg"], "deg")),
         ("case3 max position error FTMPC / BFTC", "9.8 / 16.7 m",
