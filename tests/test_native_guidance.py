@@ -23,7 +23,7 @@ from fmpy import read_model_description
 from cosim.fmus import native
 from cosim.fmus.builder import ensure_built
 from cosim.hosting.instance import FmuError, FmuInstance
-from cosim.studies.c_host_speed import HOST_SOURCE, host_input
+from cosim.studies.speed.c_host_speed import HOST_SOURCE, host_input
 from test_native_plant import _case_with, _wine_or_skip, assert_twin_description
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,9 +1,9 @@
 """Tiny pythonfmu FMUs for the master's own tests (no controller FMU needed).
 
 ``build_test_fmus(dest)`` builds ``Source.fmu`` and ``Gain.fmu`` once per test process, with the
-project's binary (``cosim.fmus.builder.build_script``), each in a fresh Python process: once an FMU
-has been loaded in-process, ``pythonfmu`` may be the FMU's own bundled copy (from a since-deleted
-folder), and its builder would then write FMUs without binaries.
+project's binary (``cosim.fmus.builder.build_script``), each in a fresh Python process (pythonfmu's
+builder imports the script and edits ``sys.path`` in the building process; the tests' own process stays
+as it was).
 """
 from __future__ import annotations
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional
@@ -29,52 +28,12 @@ def _worker_fmu_dir(plugin_name: str) -> Optional[Path]:
     return plugin.directory
 
 
-_LOADED_BUILD: dict[str, Optional[str]] = {"digest": None}
-"""The FMU build (plugin digest) whose Python code this worker process has imported."""
-
-
-def _bundled_module_names(fmu_dir: Path) -> set[str]:
-    """Top-level names of the Python code the FMUs in ``fmu_dir`` bring: the bundled packages and each
-    FMU's slave script (``resources/slavemodule.txt``)."""
-    import zipfile
-
-    from cosim.fmus.builder import BUNDLED_PACKAGES
-
-    names = set(BUNDLED_PACKAGES)
-    for fmu in Path(fmu_dir).glob("*.fmu"):
-        try:
-            with zipfile.ZipFile(fmu) as zf:
-                names.add(zf.read("resources/slavemodule.txt").decode().strip())
-        except (OSError, KeyError, zipfile.BadZipFile):
-            continue
-    return names
-
-
-def use_fmu_build(digest: str, fmu_dir: Path) -> int:
-    """Make the next FMU instance in this process run the code of the build ``digest`` (in ``fmu_dir``).
-
-    A pythonfmu FMU imports its slave script and packages by name from its ``resources/``, and Python
-    caches modules by name: a long-lived worker that ran an earlier build (or imported the installed
-    ``auv_model``/``fmu_*`` packages) would step the new FMUs with the old code. When the build changes,
-    the modules of the bundled names are dropped from ``sys.modules`` so the new FMUs import their own.
-    Returns how many modules were dropped. Call only while no FMU instance is alive in the process
-    (a sweep worker runs one task at a time).
-    """
-    if _LOADED_BUILD["digest"] == digest:
-        return 0
-    names = _bundled_module_names(fmu_dir)
-    stale = [m for m in sys.modules if m.split(".")[0] in names]
-    for m in stale:
-        del sys.modules[m]
-    _LOADED_BUILD["digest"] = digest
-    return len(stale)
-
-
 def dask_task(run, system, fault_t, plugin_name, keep_trace):
-    """What each Dask task executes: find the worker's FMU copies, use their code, then :func:`run_point`."""
+    """What each Dask task executes: find the worker's FMU copies, then :func:`run_point`. Each FMU runs the
+    code it bundles under a private name (fmu_common/bundle.py), so a long-lived worker that ran another
+    build, or imported the project's packages itself, needs nothing dropped."""
     try:
         fmu_dir = _worker_fmu_dir(plugin_name)
-        use_fmu_build(plugin_name, fmu_dir)
     except Exception as exc:  # noqa: BLE001
         return {**run, "ok": False, "error": f"{type(exc).__name__}: {exc}", "metrics": {}, "elapsed_s": 0.0}
     return run_point(run, system, fault_t, fmu_dir, keep_trace)
