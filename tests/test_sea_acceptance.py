@@ -53,3 +53,40 @@ def test_base_case_is_found_from_the_spec_wherever_the_sweep_ran(tmp_path, monke
     assert case.fmus["plant"]["parameters"]["heading_bias"] == 0.0          # the example case, not case1_sea
     (tmp_path / "sweep.json").write_text(json.dumps({"spec": None, "base_case": "case1_sea"}))
     assert base_case(tmp_path).fmus["plant"]["parameters"]["heading_bias"] > 0.0
+
+
+def _campaign(folder):
+    import pandas as pd
+    folder.mkdir()
+    rows = [dict(controller=c, current_speed=0.3, ok=True, recovered=True, stop_time=8.0, **{
+        "m.fault_effect.max_heading_deviation_deg": 0.5 + k, "m.heading_error_rms_deg": 1.0 + k,
+        "m.detection_delay_s": 0.02, "m.false_alarm": False}) for c in ("ftmpc", "bftc") for k in range(3)]
+    pd.DataFrame(rows).to_csv(folder / "results.csv", index=False)
+    return folder
+
+
+def test_a_folder_without_a_sweeps_table_is_one_line_and_exit_2(tmp_path):
+    import subprocess
+    import sys
+    (tmp_path / "unfinished").mkdir()                                  # a sweep that has not written its table
+    for folder in (tmp_path / "nothere", tmp_path / "unfinished"):
+        done = subprocess.run([sys.executable, "-m", "cosim.studies.sea_acceptance", "--noisy", str(folder),
+                               "--ideal", str(folder), "--heading-std-deg", "0.5"], capture_output=True, text=True)
+        assert done.returncode == 2 and done.stdout == "" and len(done.stderr.splitlines()) == 1, done.stderr
+        assert str(folder) in done.stderr and "not a sweep's results folder" in done.stderr
+
+
+def test_the_report_into_a_closed_pipe_ends_quietly(tmp_path):
+    import subprocess
+    import sys
+    folder = _campaign(tmp_path / "campaign")
+    full = subprocess.run([sys.executable, "-m", "cosim.studies.sea_acceptance", "--noisy", str(folder),
+                           "--ideal", str(folder), "--heading-std-deg", "0.5"], capture_output=True, text=True)
+    assert full.returncode == 0 and len(full.stdout.splitlines()) > 5, full.stderr
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.studies.sea_acceptance", "--noisy", str(folder),
+                             "--ideal", str(folder), "--heading-std-deg", "0.5"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={"PYTHONUNBUFFERED": "1", **__import__("os").environ})
+    proc.stdout.readline()
+    proc.stdout.close()                                                # what `| head -1` does
+    err = proc.stderr.read()
+    assert proc.wait(timeout=60) in (0, 141) and "Traceback" not in err and "BrokenPipe" not in err, err

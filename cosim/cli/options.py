@@ -184,5 +184,8 @@ def command(make_parser: Callable[[], argparse.ArgumentParser],
                 return body(args)
             except KeyboardInterrupt:
                 return fail(130, interrupted)
+            except BrokenPipeError:
+                from cosim.output.pipes import closed_pipe
+                return closed_pipe()
         return main
     return decorate

@@ -47,6 +47,7 @@ working when it names the project's FMUs by name and states its fault in ``[faul
 """
 from __future__ import annotations
 
+import math
 import re
 import sys
 from dataclasses import dataclass, field
@@ -161,8 +162,40 @@ def _check_fmu_spec(spec: str, case_file: Path) -> Optional[str]:
         return None
     if spec.endswith(".fmu"):
         path = resolve_fmu(spec, case_file)
-        return None if path.is_file() else f"FMU file {path} does not exist"
+        if not path.is_file():
+            return f"FMU file {path} does not exist"
+        return None if _is_fmu(path) else f"{path} is not an FMU (not a zip archive with a modelDescription.xml)"
     return f"unknown FMU {spec!r}; use one of {', '.join(FMUS)} or a path to an .fmu file"
+
+
+def _is_fmu(path: Path) -> bool:
+    import zipfile
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return "modelDescription.xml" in zf.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def _fault_problems(faults: list, step: float, listed: bool) -> list[str]:
+    """A fault repeated, two faults on one actuator at one time, a fault time off the step grid."""
+    at = (lambda i: f"[[fault]] {i + 1}") if listed else (lambda i: "[fault]")
+    problems = []
+    for i, f in enumerate(faults):
+        n = f.time / step
+        if abs(n - round(n)) > 1e-6:
+            problems.append(f"{at(i)} time: {f.time} s is not on the {step} s step grid (the nearest steps are "
+                            f"{math.floor(n) * step:.10g} and {math.ceil(n) * step:.10g} s): a fault acts at a "
+                            f"communication point")
+        for j, g in enumerate(faults[:i]):
+            if f == g:
+                problems.append(f"{at(i)} repeats {at(j)}")
+            elif abs(f.time - g.time) <= EVENT_TIME_TOLERANCE:
+                shared = sorted({r.actuator for r in f.set_rows()} & {r.actuator for r in g.set_rows()})
+                if shared:
+                    problems.append(f"{at(i)} and {at(j)} both set the {' and the '.join(shared)} at {f.time} s: "
+                                    f"one fault per actuator at a time (which one is meant?)")
+    return problems
 
 
 def parse_connection(text: str, where: str) -> Connection:
@@ -181,6 +214,7 @@ def read_toml(path: Path, error: type[ConfigError]) -> dict:
         raise error(f"{path.name}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
     except OSError as exc:
         raise error(f"{path}: cannot be read: {exc.strerror}") from None
+    text = text.removeprefix("\ufeff")     # a byte-order mark (Windows Notepad's UTF-8) is no TOML, but harmless
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -224,6 +258,7 @@ def load_case(case: str | Path) -> Case:
                                 f"instances: {', '.join(form.fmus)}")
         connections.append(c)
     form_faults = [] if form.fault is None else (form.fault if isinstance(form.fault, list) else [form.fault])
+    problems += _fault_problems(form_faults, form.step, isinstance(form.fault, list))
     for i, f in enumerate(form_faults):
         if f.time > form.stop_time + EVENT_TIME_TOLERANCE:
             at = "[fault] time" if not isinstance(form.fault, list) else f"[[fault]] {i + 1} time"

@@ -168,6 +168,7 @@ def validate_system(system: System, variables: Mapping[str, Mapping[str, Any]],
     fed = _checked_connections(system, variables, partial, problems)
     _check_inputs_fed(system, variables, partial, fed, problems)
     scenario = _checked_scenario(system, variables, effective, problems)
+    _check_sample_times(system, effective, problems)
     if problems:
         raise CaseError(problems_text(where, problems), [f"{where}: {p}" for p in problems])
     return replace(system, fmus=tuple(fmus), scenario=scenario)
@@ -217,6 +218,20 @@ def _checked_parameters(system: System, variables, problem: _Problems):
         effective[f.name] = {**{n: start_value(v) for n, v in model_vars.items() if v.causality == "parameter"},
                              **params}
     return fmus, effective
+
+
+def _check_sample_times(system: System, effective: dict, problem: _Problems) -> None:
+    """The communication step a whole number (>= 1) of every sampled FMU's ``sample_time`` (our controllers run
+    whole samples per step and refuse any other step, at t = 0 and with a Discard)."""
+    for f in system.fmus:
+        ts = effective.get(f.name, {}).get("sample_time")
+        if not isinstance(ts, float) or not ts > 0:
+            continue
+        n = system.step / ts
+        if round(n) < 1 or abs(n - round(n)) > 1e-6:
+            at = f.origins.get("sample_time", f"{f.name} parameter sample_time")
+            problem(f"step = {system.step} s is not a whole multiple of {at} = {ts} s ({f.fmu.name} runs whole "
+                    f"samples in each communication step): use a step of k * {ts} s, or another sample_time")
 
 
 def _checked_connections(system: System, variables, partial: bool, problem: _Problems) -> dict:

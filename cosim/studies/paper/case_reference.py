@@ -131,7 +131,11 @@ def case_file_reference() -> str:
              "is `cosim/cases/examples/`). Units are SI with radians; every problem of a file is reported at "
              "once with its section and key, and FMU parameters are checked against the FMU's model "
              "description before anything runs. On the command line, `--set INSTANCE.NAME=VALUE` changes one "
-             "parameter the same way."]
+             "parameter the same way. Also refused before a run: a fault written twice, two faults on one "
+             "actuator at the same time (a rudder stuck at an angle and at its current angle), a fault time off "
+             "the step grid (a fault acts at a communication point: write a multiple of `step`), a `step` that is "
+             "not a whole multiple of a controller's `sample_time`, an `fmu` file that is not an FMU. A file "
+             "saved with a UTF-8 byte-order mark (Windows Notepad) reads as without it."]
     for title, model, intro in sections:
         lines += ["", f"## {title}", "", intro, ""] + _table(model)
     return "\n".join(lines) + "\n"

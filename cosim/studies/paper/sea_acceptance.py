@@ -20,10 +20,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
-from typing import Optional, Sequence
 
 import numpy as np
+
+from cosim.output.pipes import closed_pipe
 
 __all__ = ["main", "base_case", "campaign_table", "false_alarm_hours", "heading_std"]
 
@@ -77,17 +79,33 @@ def campaign_table(df):
     return out
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    from cosim.studies.sweep.store import load_results
-
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m cosim.studies.paper.sea_acceptance", description=__doc__.split("\n")[0])
     ap.add_argument("--noisy", type=Path, required=True, help="the Monte Carlo campaign's result folder")
     ap.add_argument("--ideal", type=Path, required=True, help="the same cells with ideal sensors")
     ap.add_argument("--fault-free", type=Path, default=None, help="a campaign of fault-free runs")
     ap.add_argument("--heading-std-deg", type=float, default=None,
                     help="the heading sensor's standard deviation (default: the base case's, bias included)")
-    a = ap.parse_args(argv)
-    noisy, ideal = load_results(a.noisy), load_results(a.ideal)
+    return ap
+
+
+def main(argv=None) -> int:
+    """The report; exit 2 with one line for a folder without a sweep's results, quiet on a closed pipe."""
+    try:
+        return _report(_parser().parse_args(argv))
+    except BrokenPipeError:
+        return closed_pipe()
+
+
+def _report(a) -> int:
+    from cosim.studies.sweep.store import MissingResults, load_results
+
+    try:
+        noisy, ideal = load_results(a.noisy), load_results(a.ideal)
+        ff = None if a.fault_free is None else load_results(a.fault_free)
+    except MissingResults as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     std_deg = a.heading_std_deg
     if std_deg is None:
         case = base_case(a.noisy)
@@ -97,8 +115,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f"({math.degrees(white):.3f} deg without its constant bias)")
     alarms, hours = false_alarm_hours(noisy)
     print(f"noisy campaign: {len(noisy)} runs, {alarms} with a false alarm, {hours:.2f} h fault-free (twins)")
-    if a.fault_free is not None:
-        ff = load_results(a.fault_free)
+    if ff is not None:
         fa, fh = false_alarm_hours(ff)
         print(f"fault-free campaign: {len(ff)} runs, {fa} with a false alarm, {fh:.2f} h")
         alarms, hours = alarms + fa, hours + fh

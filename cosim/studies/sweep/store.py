@@ -116,4 +116,12 @@ def load_results(out_dir: Path | str):
     out_dir = Path(out_dir)
     if (out_dir / "results.parquet").exists():
         return pd.read_parquet(out_dir / "results.parquet")
+    if not (out_dir / "results.csv").exists():
+        what = "does not exist" if not out_dir.exists() else "holds no results.csv or results.parquet"
+        raise MissingResults(f"{out_dir}: {what}: not a sweep's results folder, or its sweep has not finished "
+                             f"(python -m cosim.sweep SPEC --out {out_dir} writes them)")
     return pd.read_csv(out_dir / "results.csv")
+
+
+class MissingResults(FileNotFoundError):
+    """A results folder without a sweep's table (the message names the folder and why)."""
