@@ -1,6 +1,6 @@
 """``python -m cosim.libcosim``: the command of :mod:`cosim.interop.libcosim_runner`, where it is documented.
 
-Run a case with OSP libcosim instead of our master: ``python -m cosim.libcosim case1|case2|case3|case.toml``.
+Run a case with OSP libcosim instead of our master: ``python -m cosim.libcosim case1|case2|case3|case2_los|case1_sea|case.toml``.
 """
 import sys
 

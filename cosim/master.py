@@ -1,4 +1,4 @@
-"""The fixed-step co-simulation master: ``python -m cosim.master case1|case2|case3|path/to/case.toml``.
+"""The fixed-step co-simulation master: ``python -m cosim.master case1|case2|case3|case2_los|case1_sea|path/to/case.toml``.
 
 Runs a case (see :mod:`cosim.config.case`) once per compared controller and writes, atomically, into
 the output directory (default ``results/<case>/``): ``<controller>.csv`` (``time`` and every

@@ -75,3 +75,26 @@ def test_a_case_saved_with_a_byte_order_mark_reads_as_without(tmp_path):
     marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
     a, b = load_case(plain), load_case(marked)
     assert (a.stop_time, a.step, a.fmus, a.faults) == (b.stop_time, b.step, b.fmus, b.faults)
+
+
+def test_the_runners_help_names_every_shipped_case(capsys):
+    from cosim.config.case import CASES_DIR
+    from cosim.master import main
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    shipped = sorted(p.stem for p in CASES_DIR.glob("*.toml"))
+    assert "case2_los" in shipped and all(name in text for name in shipped)
+
+
+def test_describe_all_prints_every_table_it_can_print_alone(capsys):
+    from cosim.studies.paper.docs_tables import main
+    parts = {}
+    for what in ("parameters", "bftc", "guidance", "case-file"):
+        assert main([what]) == 0
+        parts[what] = capsys.readouterr().out.strip()
+    assert main(["all"]) == 0
+    everything = capsys.readouterr().out
+    assert all(text in everything for text in parts.values())
+    assert [line for line in everything.splitlines() if line.startswith("## ") and line[3:] in (
+        "Model parameters", "FTMPC tube", "BFTC", "Guidance", "Case file reference")] == [
+        "## Model parameters", "## FTMPC tube", "## BFTC", "## Guidance", "## Case file reference"]

@@ -43,7 +43,9 @@ def run_parser(prog: str, description: str, out_help: str, fault_info_help: str,
 
 def add_run_arguments(parser: argparse.ArgumentParser, out_help: str, fault_info_help: str) -> None:
     """The options every case runner shares (``python -m cosim.master`` and ``python -m cosim.libcosim``); --quiet is added last."""
-    parser.add_argument("case", help="case1 | case2 | case3 (cosim/cases/<name>.toml) or a path to a case .toml")
+    from cosim.config.case import CASES_DIR
+    shipped = " | ".join(sorted(p.stem for p in CASES_DIR.glob("*.toml")))
+    parser.add_argument("case", help=f"a shipped case, {shipped} (cosim/cases/<name>.toml), or a path to a case .toml")
     parser.add_argument("--controllers", metavar="A,B",
                         help="comma-separated subset of the case's controllers to run (default: all of them)")
     parser.add_argument("--out", metavar="DIR", type=Path, help=out_help)

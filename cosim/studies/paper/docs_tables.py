@@ -49,6 +49,17 @@ def tube_table() -> str:
     return "\n".join(rows)
 
 
+def _tables():
+    """(name, title, text()) of every table ``all`` prints, in order."""
+    import importlib
+
+    from cosim.studies.paper.case_reference import case_file_reference
+    doc = lambda name: lambda: importlib.import_module(f"fmu_controller.{name}").__doc__   # noqa: E731
+    return [("parameters", "Model parameters", parameter_table), ("tube", "FTMPC tube", tube_table),
+            ("bftc", "BFTC", doc("bftc")), ("guidance", "Guidance", doc("guidance")),
+            ("case-file", "Case file reference", case_file_reference)]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.describe", description=__doc__.splitlines()[0],
                                      epilog="case-file: the case-file reference, docs/case_file.md (from the "
@@ -68,15 +79,9 @@ def main(argv=None) -> int:
         return 0
     if args.out is not None:
         parser.error("--out is for case-file only")
-    if args.what in ("bftc", "guidance"):
-        import importlib
-        print(importlib.import_module(f"fmu_controller.{args.what}").__doc__)
-        return 0
-    if args.what in ("parameters", "all"):
-        print(parameter_table())
-    if args.what in ("tube", "all"):
-        print()
-        print(tube_table())
+    for what, title, text in _tables():
+        if args.what in (what, "all"):
+            print(f"## {title}\n\n{text()}\n" if args.what == "all" else text())
     return 0
 
 
