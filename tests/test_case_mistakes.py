@@ -98,3 +98,13 @@ def test_describe_all_prints_every_table_it_can_print_alone(capsys):
     assert [line for line in everything.splitlines() if line.startswith("## ") and line[3:] in (
         "Model parameters", "FTMPC tube", "BFTC", "Guidance", "Case file reference")] == [
         "## Model parameters", "## FTMPC tube", "## BFTC", "## Guidance", "## Case file reference"]
+
+
+def test_a_controller_keeps_its_colour_whatever_the_case_lists_and_in_which_order():
+    from cosim.studies.figures.style import controller_styles
+    shipped = controller_styles(["mpc", "ftmpc", "mpc_all", "bftc"])          # case 3's order
+    for names in (["ftmpc"], ["ftmpc", "mpc"], ["bftc", "mpc_all", "ftmpc", "mpc"], ["mine", "ftmpc", "theirs"]):
+        styles = controller_styles(names)
+        assert all(styles[n]["color"] == shipped[n]["color"] for n in names if n in shipped)
+        assert len({s["color"] for s in styles.values()}) == len(names)     # a user's controllers: colours of their own
+    assert shipped["ftmpc"]["color"] == "C1"                                # orange, as in the shipped figures

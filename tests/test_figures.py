@@ -114,3 +114,20 @@ def test_sweep_figures_never_draw_an_empty_colour_range(tmp_path):
     assert names == ["heatmap_max_heading_error_rudder_stuck.png", "heatmap_recovery_time_rudder_stuck.png",
                      "recovered_fraction.png"]
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+
+
+def test_every_fault_of_the_timeline_is_marked_and_labelled_on_every_time_axis(runs):
+    """Issue 34: a rudder stuck at 2 s and T1 halved at 6 s show two lines, each naming its time and what failed
+    (before: one dashed line, at the first fault)."""
+    results, twins = runs
+    faults = [(FAULT, "rudder stuck at 15 deg"), (6.0, "T1 at 0.5 effectiveness")]
+    for make in (plots.heading_figure, plots.errors_figure):          # (these runs have no efforts)
+        fig = make(results, fault_time=FAULT, faults=faults, **({"twins": twins} if make is plots.heading_figure else {}))
+        ax = fig.get_axes()[0]
+        marks = [ln for ln in ax.get_lines() if list(ln.get_xdata()) in ([FAULT, FAULT], [6.0, 6.0])]
+        assert sorted(ln.get_xdata()[0] for ln in marks) == [FAULT, 6.0], make.__name__
+        assert {ln.get_label() for ln in marks} == {"t = 2 s: rudder stuck at 15 deg", "t = 6 s: T1 at 0.5 effectiveness"}
+        assert marks[0].get_linestyle() != marks[1].get_linestyle()
+    fig = plots.trajectory_figure(results, fault_time=FAULT, faults=faults)
+    labels = fig.get_axes()[0].get_legend_handles_labels()[1]
+    assert "t = 2 s: rudder stuck at 15 deg" in labels and "t = 6 s: T1 at 0.5 effectiveness" in labels

@@ -37,6 +37,8 @@ class Controller(ControllerConfig):
     """metrics that say nothing about this law (reported as None)"""
     reference_case: Optional[str] = None
     """the shipped case whose run is its FMU's FMI Cross-Check reference (one controller per FMU)"""
+    color: Optional[str] = None
+    """its colour in every figure of every run (matplotlib colour; None: the figures' next spare one)"""
 
     def config(self) -> ControllerConfig:
         """The case's form of it (what a ``[controllers.<name>]`` table gives)."""
@@ -52,14 +54,16 @@ ALL_ACTUATOR_MPC = "mpc_all"
 
 REGISTRY: dict[str, Controller] = {c.name: c for c in (
     Controller(OURS, "FTMPC", "FTMPC", {"fault_tolerant": True, "actuators": "rudder_first"}, "-", on_top=True,
-               reference_case="case1"),
-    Controller(PAPER_MPC, "FTMPC", "MPC", {"fault_tolerant": False, "actuators": "rudder"}, "--", baseline=True),
+               reference_case="case1", color="C1"),
+    Controller(PAPER_MPC, "FTMPC", "MPC", {"fault_tolerant": False, "actuators": "rudder"}, "--", baseline=True,
+               color="C0"),
     Controller(ALL_ACTUATOR_MPC, "FTMPC", "MPC (all actuators)", {"fault_tolerant": False, "actuators": "all"}, "-",
-               baseline=True),
+               baseline=True, color="C2"),
     # BFTC has no optimisation cost, and its status 2 is its adaptive law's saturation alarm, not a loss of yaw
     # authority: cost_mean and controllable say nothing about it
     Controller("bftc", "BFTC", "BFTC", {"fault_tolerant": True}, (0, (6, 2)), baseline=True,
-               not_applicable=("cost_mean", "controllable", "not_controllable_samples"), reference_case="case3"),
+               not_applicable=("cost_mean", "controllable", "not_controllable_samples"), reference_case="case3",
+               color="C3"),
 )}
 """Every compared controller by name, in the order tables and the bench list them."""
 

@@ -117,10 +117,13 @@ class _FaultBase(BaseModel):
                         "value": x} for v, x in values]
         return events
 
+    def what(self) -> str:
+        """What fails, in words (degrees at this edge): the figures' label of the fault."""
+        return " and ".join(r.words(getattr(self, r.name)) for r in self.set_rows())
+
     def describe(self) -> str:
         """One line for tables and scenario descriptions, in degrees at this edge."""
-        parts = [r.words(getattr(self, r.name)) for r in self.set_rows()]
-        return f"{' and '.join(parts)} at {self.time:.6g} s"
+        return f"{self.what()} at {self.time:.6g} s"
 
     def to_data(self) -> dict[str, Any]:
         """The fault as plain data (summary.json): every field that is set, angles also in degrees."""

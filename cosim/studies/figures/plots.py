@@ -56,10 +56,18 @@ def block_means(values: np.ndarray, block: int = BLOCK) -> np.ndarray:
     return np.array([values[i:i + block].mean() for i in range(0, len(values), block)])
 
 
-def _fault_line(ax, fault_time, label: bool = True):
-    if fault_time is not None:
-        ax.axvline(fault_time, color="0.3", linestyle="--", linewidth=1.0, zorder=1,
-                   label=f"fault (t = {fault_time:g} s)" if label else None)
+FAULT_LINES = ("--", "-.", ":", (0, (5, 2, 1, 2)))
+"""One dashed line per fault of the timeline, each its own dash pattern (the first as before)."""
+
+
+def _fault_line(ax, fault_time, label: bool = True, faults=()):
+    """A vertical line at each fault ``(time, what failed)`` of the timeline, labelled with both; with no
+    timeline given, one at ``fault_time``."""
+    marks = list(faults) or ([] if fault_time is None else [(fault_time, "")])
+    for k, (t, what) in enumerate(marks):
+        text = f"fault (t = {t:g} s)" if not what else f"t = {t:g} s: {what}"
+        ax.axvline(t, color="0.3", linestyle=FAULT_LINES[k % len(FAULT_LINES)], linewidth=1.0, zorder=1,
+                   label=text if label else None)
 
 
 def _legend(ax, twin: bool = False) -> None:
@@ -116,7 +124,7 @@ def _unwrapped_gaps(d_deg: np.ndarray) -> np.ndarray:
     return d
 
 
-def trajectory_figure(results, fault_time=None, labels=None, figures=None, styles=None, first=None,
+def trajectory_figure(results, fault_time=None, faults=(), labels=None, figures=None, styles=None, first=None,
                       diverging=None):
     """y vs x per controller with the reference; None when no run has the plant's position."""
     if not _has(results, "plant.x", "plant.y"):
@@ -137,11 +145,15 @@ def trajectory_figure(results, fault_time=None, labels=None, figures=None, style
             continue
         xs[name], ys[name] = (_t(df), _col(df, "plant.x")), (_t(df), _col(df, "plant.y"))
         ax.plot(xs[name][1], ys[name][1], label=labels.get(name, name), **styles[name])
-    if fault_time is not None:
+    marks = list(faults) or ([] if fault_time is None else [(fault_time, "")])
+    for k, (t, what) in enumerate(marks):            # where each vehicle was when each fault acted
+        marker = "x+*D"[k % 4]
         for name in xs:
-            i = int(np.argmin(np.abs(xs[name][0] - fault_time)))
-            ax.plot(xs[name][1][i], ys[name][1][i], "kx", markersize=9, markeredgewidth=1.8, zorder=20)
-        ax.plot([], [], "kx", markersize=9, markeredgewidth=1.8, label=f"fault (t = {fault_time:g} s)")
+            i = int(np.argmin(np.abs(xs[name][0] - t)))
+            ax.plot(xs[name][1][i], ys[name][1][i], "k" + marker, markersize=9, markeredgewidth=1.8, zorder=20,
+                    fillstyle="none")
+        ax.plot([], [], "k" + marker, markersize=9, markeredgewidth=1.8, fillstyle="none",
+                label=f"fault (t = {t:g} s)" if not what else f"t = {t:g} s: {what}")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     (xlim, xoff), (ylim, yoff) = (robust_limits(xs, always=ref[:1], floor=5.0, diverging=diverging),
@@ -167,7 +179,7 @@ def trajectory_figure(results, fault_time=None, labels=None, figures=None, style
     return fig
 
 
-def heading_figure(results, fault_time=None, labels=None, figures=None, twins=None, styles=None, first=None,
+def heading_figure(results, fault_time=None, faults=(), labels=None, figures=None, twins=None, styles=None, first=None,
                    diverging=None):
     """psi per controller with the reference and the twins; below it the fault effect psi - psi_twin.
 
@@ -199,7 +211,7 @@ def heading_figure(results, fault_time=None, labels=None, figures=None, twins=No
     twin_traces = {f"{n} twin": (_t(twins[n]), np.degrees(_col(twins[n], "plant.psi"))) for n in paired}
     _scaled(ax, traces, labels, styles, "deg", always=ref + [y for _, y in twin_traces.values()], floor=2.0,
             diverging=diverging)
-    _fault_line(ax, fault_time)
+    _fault_line(ax, fault_time, faults=faults)
     ax.set_ylabel("psi [deg]")
     ax.grid(True, alpha=0.3)
     _legend(ax, twin=bool(paired))
@@ -222,7 +234,7 @@ def heading_figure(results, fault_time=None, labels=None, figures=None, twins=No
             ax2.plot(*effect[name], label=text, **styles[name])
         _scaled(ax2, effect, labels, styles, "deg", always=[np.zeros(1)], floor=2 * RECOVERY_BAND_DEG + 0.5,
                 diverging=diverging)
-        _fault_line(ax2, fault_time, label=False)
+        _fault_line(ax2, fault_time, label=False, faults=faults)
         ax2.set_ylabel(FAULT_EFFECT_LABEL)
         ax2.grid(True, alpha=0.3)
         _legend(ax2)
@@ -231,7 +243,7 @@ def heading_figure(results, fault_time=None, labels=None, figures=None, twins=No
     return fig
 
 
-def errors_figure(results, fault_time=None, labels=None, figures=None, styles=None, diverging=None):
+def errors_figure(results, fault_time=None, faults=(), labels=None, figures=None, styles=None, diverging=None):
     """Position error and heading error per controller; None when no run has either."""
     if not (_has(results, "guidance.position_error") or _has(results, "plant.psi", "guidance.psi_ref")):
         return None
@@ -252,7 +264,7 @@ def errors_figure(results, fault_time=None, labels=None, figures=None, styles=No
             a2.plot(*head[name], label=labels.get(name, name), **styles[name])
     _scaled(a2, head, labels, styles, "deg", always=[np.zeros(1)], floor=2.0, wraps=True, diverging=diverging)
     for ax, ylabel in ((a1, "position error e [m]"), (a2, "heading error e_psi [deg]")):
-        _fault_line(ax, fault_time)
+        _fault_line(ax, fault_time, faults=faults)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
         _legend(ax)
@@ -261,7 +273,7 @@ def errors_figure(results, fault_time=None, labels=None, figures=None, styles=No
     return fig
 
 
-def efforts_figure(results, fault_time=None, labels=None, figures=None, styles=None):
+def efforts_figure(results, fault_time=None, faults=(), labels=None, figures=None, styles=None):
     """T1, T2 and the applied rudder angle per controller; None when no run has them."""
     rudder = "plant.delta_R" if _has(results, "plant.delta_R") else "controller.delta_R_cmd"
     if not (_has(results, "controller.T1") or _has(results, rudder)):
@@ -274,7 +286,7 @@ def efforts_figure(results, fault_time=None, labels=None, figures=None, styles=N
                                    (axes[1], "controller.T2", "T2 [N]", 1.0),
                                    (axes[2], rudder, "delta_R [deg]", 180.0 / np.pi)):
         _lines(ax, results, col, labels, styles, scale=scale)
-        _fault_line(ax, fault_time)
+        _fault_line(ax, fault_time, faults=faults)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
         _legend(ax)
@@ -283,7 +295,7 @@ def efforts_figure(results, fault_time=None, labels=None, figures=None, styles=N
     return fig
 
 
-def solve_time_figure(results, fault_time=None, labels=None, figures=None, styles=None):
+def solve_time_figure(results, fault_time=None, faults=(), labels=None, figures=None, styles=None):
     """Stem plot of the block means of the controllers' computation time; None when no run has it."""
     if not _has(results, "controller.solve_time"):
         return None
@@ -303,7 +315,7 @@ def solve_time_figure(results, fault_time=None, labels=None, figures=None, style
         stem.markerline.set_color(color)
         stem.stemlines.set_color(color)
         stem.markerline.set_markersize(4)
-    _fault_line(ax, fault_time)
+    _fault_line(ax, fault_time, faults=faults)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"computation time [ms] (mean of {BLOCK} samples)")
     ax.grid(True, alpha=0.3)
@@ -326,11 +338,13 @@ def diverging(results, twins, fault_time) -> Optional[list[str]]:
 
 def make_figures(results: Mapping[str, "object"], out_dir: Path, fault_time: Optional[float] = None,
                  labels: Optional[Mapping[str, str]] = None, figures: Optional[Mapping[str, str]] = None,
-                 title: str = "", twins: Optional[Mapping[str, "object"]] = None) -> list[Path]:
+                 title: str = "", twins: Optional[Mapping[str, "object"]] = None, faults=()) -> list[Path]:
     """Write the figures for ``results`` ({controller: DataFrame}) into ``out_dir``; return their paths.
 
     ``twins``: {controller: DataFrame of its fault-free twin}, drawn faintly in the heading figure,
-    whose second panel is the fault effect against them.
+    whose second panel is the fault effect against them. ``faults``: every fault of the timeline as
+    ``(time it acts, what failed)``, each marked and labelled (``fault_time``, the first, is what the fault
+    effect is measured from).
     """
     plt = _plt()
     labels = labels or {}
@@ -339,7 +353,8 @@ def make_figures(results: Mapping[str, "object"], out_dir: Path, fault_time: Opt
     # the reference is drawn from the fault-tolerant run when there is one (a run that loses the
     # heading drifts back over a position-triggered switch and its reference with it)
     first = results.get("ftmpc", next(iter(results.values())))
-    common = {"fault_time": fault_time, "labels": labels, "figures": figures, "styles": styles}
+    common = {"fault_time": fault_time, "faults": tuple(faults), "labels": labels, "figures": figures,
+              "styles": styles}
     scaled = {**common, "diverging": diverging(results, twins, fault_time)}
     made = {"trajectory.png": trajectory_figure(results, first=first, **scaled),
             "heading.png": heading_figure(results, twins=twins, first=first, **scaled),

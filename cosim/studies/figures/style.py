@@ -1,7 +1,7 @@
 """How the case figures keep every controller readable: one style per controller, axes scaled to
 the traces that stay near the others, and titles wrapped into balanced lines.
 
-* :func:`controller_styles`: a colour per controller (its place in the case, as before), a draw
+* :func:`controller_styles`: a colour per controller (the registry's, the same in every run), a draw
   order with FTMPC last (on top), and line widths that shrink along that order, so a trace that
   lies exactly under another still shows as a wider band of its own colour around it; line
   styles differ as well (solid, dashed, dash-dot).
@@ -35,6 +35,7 @@ DIVERGING_FACTOR = 1.25
 ON_TOP = tuple(name for name, c in REGISTRY.items() if c.on_top)
 """Drawn last, so they are never hidden under another trace."""
 _LINESTYLES = {name: c.linestyle for name, c in REGISTRY.items() if c.linestyle is not None}
+_COLORS = {name: c.color for name, c in REGISTRY.items() if c.color is not None}
 _OTHER_LINESTYLES = ("-.", (0, (3, 1, 1, 1)), ":")
 TWIN_STYLE = {"linestyle": (0, (1, 1.5)), "linewidth": 1.6, "alpha": 0.75}
 """A fault-free twin: dotted in its controller's colour, drawn under every run."""
@@ -48,16 +49,20 @@ def draw_order(names: Sequence[str]) -> list[str]:
 def controller_styles(names: Sequence[str]) -> dict[str, dict]:
     """{controller: matplotlib line keywords (color, linestyle, linewidth, zorder)}.
 
-    The colour is the controller's place in ``names`` (``C0``, ``C1``, ...); the width shrinks
-    from 3.2 (drawn first, bottom) to 1.4 points (drawn last, top).
+    The colour is the controller's own (the registry's: FTMPC is orange in every figure of every run,
+    whatever the case lists and in which order); a controller the registry does not know takes the next
+    colour no registered one has, in the order of ``names``. The width shrinks from 3.2 (drawn first,
+    bottom) to 1.4 points (drawn last, top).
     """
     order = draw_order(list(names))
     n = len(order)
     styles = {}
     others = iter(_OTHER_LINESTYLES * (1 + n))
+    spare = iter([c for c in (f"C{i}" for i in range(10)) if c not in _COLORS.values()] * (1 + n))
+    colors = {name: _COLORS.get(name) or next(spare) for name in names}
     for rank, name in enumerate(order):
         width = 1.4 if n == 1 else 3.2 - 1.8 * rank / (n - 1)
-        styles[name] = {"color": f"C{list(names).index(name) % 10}",
+        styles[name] = {"color": colors[name],
                         "linestyle": _LINESTYLES.get(name) or next(others),
                         "linewidth": round(width, 2), "zorder": 3 + rank,
                         "alpha": 0.7 if width > 2.5 else 1.0}

@@ -45,9 +45,24 @@ def write_case_run(run: CaseRun, folder: Path, plots: bool = False, title_suffix
     if plots:
         from cosim.studies.figures import plots as figures
         case = run.case
-        figures.make_figures(run.traces, folder, fault_time=metrics.fault_time(case),
+        faults = [(metrics.on_grid(f.time, case.step), f.what()) for f in case.faults]
+        info = _fault_information(run)
+        figures.make_figures(run.traces, folder, fault_time=metrics.fault_time(case), faults=faults,
                              labels={c: case.controllers[c].label for c in run.traces}, twins=run.twins,
-                             figures=case.figures, title=f"{case.name}{title_suffix}: {case.description}")
+                             figures=case.figures,
+                             title=f"{case.name}{title_suffix}: {case.description}{f' ({info})' if info else ''}")
+
+
+def _fault_information(run: CaseRun) -> str:
+    """Where the controllers' fault knowledge came from, for the figures' title ("" with no fault)."""
+    if not run.case.faults:
+        return ""
+    modes = {c: run.summary.get("fault_info", {}).get(c) for c in run.traces}
+    words = {"oracle": "fault known at once (oracle)", "detect": "fault detected by the controllers"}
+    if len(set(modes.values())) == 1:
+        mode = next(iter(modes.values()))
+        return words.get(mode, f"fault information: {mode}") if mode else ""
+    return "fault information: " + ", ".join(f"{c} {m}" for c, m in modes.items() if m)
 
 
 def run_case_into(case: str, out: Path, fault_info: Optional[str] = None,
