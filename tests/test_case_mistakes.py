@@ -108,3 +108,14 @@ def test_a_controller_keeps_its_colour_whatever_the_case_lists_and_in_which_orde
         assert all(styles[n]["color"] == shipped[n]["color"] for n in names if n in shipped)
         assert len({s["color"] for s in styles.values()}) == len(names)     # a user's controllers: colours of their own
     assert shipped["ftmpc"]["color"] == "C1"                                # orange, as in the shipped figures
+
+
+def test_the_case_file_reference_links_every_fmus_port_table():
+    import re
+    from pathlib import Path
+    from cosim.fmus.builder import FMUS
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    links = re.findall(r"\[(\w+)\]\(hosting\.md#(\w+)\)", (docs / "case_file.md").read_text())
+    headings = {re.sub(r"[^a-z0-9]", "", h.lower()) for h in re.findall(r"(?m)^### (.+)$", (docs / "hosting.md").read_text())}
+    assert sorted(name for name, _ in links) == sorted(FMUS)
+    assert all(anchor in headings for _, anchor in links), [a for _, a in links if a not in headings]

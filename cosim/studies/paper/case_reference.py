@@ -109,6 +109,17 @@ def _table(model: type[BaseModel]) -> list[str]:
     return out
 
 
+def _fmu_ports_links() -> str:
+    """Where each FMU a case can name has its ports and parameters (docs/hosting.md's generated tables)."""
+    from cosim.fmus.builder import FMUS
+    from cosim.interop.ports import SAME_PORTS
+
+    links = [f"[{name}](hosting.md#{SAME_PORTS.get(name, name).lower()}fmu)"
+             + (f" (the ports of {SAME_PORTS[name]})" if name in SAME_PORTS else "") for name in FMUS]
+    return ("The `fmu` names and the ports and `parameters` of each, with type, unit, start value and range, "
+            "generated from the FMUs' own declarations: " + ", ".join(links) + ".")
+
+
 def case_file_reference() -> str:
     """The Markdown of docs/case_file.md."""
     from cosim.config.fault import Fault
@@ -118,7 +129,8 @@ def case_file_reference() -> str:
         ("Top level", CaseFile, "The keys outside any table."),
         ("`[fault]`", Fault, (Fault.__doc__ or "").strip() + " The plant gets the fault's inputs and the "
          "controllers their oracle inputs (`fault_` + the same name), from one table (cosim/config/fault.py)."),
-        ("`[fmus.<instance>]`", FmuTable, "One table per FMU instance, in stepping order (Gauss-Seidel)."),
+        ("`[fmus.<instance>]`", FmuTable, "One table per FMU instance, in stepping order (Gauss-Seidel). "
+         + _fmu_ports_links()),
         ("`[controllers.<name>]`", ControllerTable, "One table per compared controller: the FMU and "
          "parameters put into the `controller` instance for its run."),
         ("`[figures]`", Figures, (Figures.__doc__ or "").strip()),
