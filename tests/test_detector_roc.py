@@ -50,3 +50,27 @@ def test_roc_counts_alarms_over_hours_and_takes_quantiles_of_the_delays():
     i = r["threshold"].index(10.0)
     assert abs(r["delay_median_s"][i] - 0.16) < 1e-9 and abs(r["delay_p95_s"][i] - 0.31) < 1e-9
     assert r["detected_fraction"][r["threshold"].index(60.0)] == 0.0
+
+
+def test_a_small_campaigns_roc_figure_says_why_a_panel_is_empty_and_draws_a_constant_delay_from_zero(tmp_path,
+                                                                                                     monkeypatch):
+    """Issue 34: empty T1/T2 panels said nothing, a constant 0.02 s delay filled a 0.019-0.021 s axis."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from cosim.studies.paper import detector_roc
+
+    def panel(runs, delay):
+        n = 4
+        return {"threshold": [1.0, 2.0, 3.0, 4.0], "hours": 0.5, "runs_with_fault": runs,
+                "false_alarms_per_hour": [4.0, 2.0, 0.0, 0.0], "delay_median_s": [delay] * n,
+                "delay_p95_s": [delay] * n, "detected_fraction": [1.0 if delay else None] * n}
+    rocs = {"rudder": panel(6, 0.02), "T1": panel(0, None), "T2": panel(6, None)}
+    figures = []
+    monkeypatch.setattr(plt.Figure, "savefig", lambda self, *a, **k: figures.append(self))
+    detector_roc._plot(rocs, tmp_path / "roc.png")
+    rudder, t1, t2 = figures[0].get_axes()[:3]
+    assert rudder.get_ylim()[0] == 0.0 and rudder.get_ylim()[1] >= 0.025 and not rudder.texts
+    assert "no run with this fault" in t1.texts[0].get_text() and not t1.get_lines()
+    assert "never detected" in t2.texts[0].get_text()
+    assert all(label.get_text() == "" for label in rudder.xaxis.get_minorticklabels())

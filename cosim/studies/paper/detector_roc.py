@@ -16,13 +16,31 @@ from cosim.studies.analysis.detector_statistics import GRIDS, load_statistics, r
 __all__ = ["main"]
 
 
+def _why_empty(r: dict[str, Any]) -> str:
+    """Why a detector's panel has no curve ("" when it has one)."""
+    if not r["runs_with_fault"]:
+        return "no run with this fault in these campaigns:\nno detection delay to draw"
+    if all(v is None for key in ("delay_median_s", "delay_p95_s") for v in r[key]):
+        return "the fault was never detected at any threshold:\nno detection delay to draw"
+    return ""
+
+
 def _plot(rocs: dict[str, dict[str, Any]], out: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from matplotlib.ticker import NullFormatter
+
     fig, axes = plt.subplots(1, len(rocs), figsize=(4.8 * len(rocs), 3.8), squeeze=False)
     for ax, (name, r) in zip(axes[0], rocs.items()):
+        ax.set_title(f"{name}: {r['hours']:.2f} h fault-free, {r['runs_with_fault']} runs with the fault", fontsize=9)
+        empty = _why_empty(r)
+        if empty:                  # a small campaign: say why there is no curve instead of empty axes
+            ax.text(0.5, 0.5, empty, ha="center", va="center", wrap=True, fontsize=9, transform=ax.transAxes)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            continue
         fa = np.asarray(r["false_alarms_per_hour"] or [np.nan] * len(r["threshold"]), dtype=float)
         floor = 0.5 / r["hours"] if r["hours"] else 1e-3          # zero alarms drawn at half a count
         fa_plot = np.where(fa > 0, fa, floor)
@@ -30,9 +48,11 @@ def _plot(rocs: dict[str, dict[str, Any]], out: Path) -> None:
             d = np.asarray([np.nan if v is None else v for v in r[key]], dtype=float)
             ax.plot(fa_plot, np.where(np.isfinite(d), d, np.nan), style, ms=3, label=label)
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())      # a span under a decade labels its minor ticks, overlapping
         ax.set_xlabel(f"false alarms per hour (0 drawn at {floor:.2g})")
         ax.set_ylabel("detection delay [s] (never: not drawn)")
-        ax.set_title(f"{name}: {r['hours']:.2f} h fault-free, {r['runs_with_fault']} runs with the fault", fontsize=9)
+        delays = [v for key in ("delay_median_s", "delay_p95_s") for v in r[key] if v is not None]
+        ax.set_ylim(0.0, 1.25 * max(delays) or 1.0)        # from 0: a constant delay is a level, not a 1 ms range
         ax.grid(True, which="both", alpha=0.3)
         det = np.asarray([np.nan if v is None else v for v in r["detected_fraction"]], dtype=float)
         ax2 = ax.twinx()
