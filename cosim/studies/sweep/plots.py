@@ -198,6 +198,11 @@ def _recovered(plt, df, path, title):
     return path
 
 
+DISTRIBUTION_MIN_WIDTH = 6.4
+"""[in] the narrowest distribution figure: a campaign with one cell and two controllers made a 3.2 in figure
+that squeezed the campaign's title into five lines."""
+
+
 def _distribution(plt, df, metric, label, path, title):
     from cosim.studies.sweep.monte_carlo import cell_axes
 
@@ -209,8 +214,9 @@ def _distribution(plt, df, metric, label, path, title):
         return None
     ncols = min(4, len(groups))
     nrows = -(-len(groups) // ncols)
+    width = max(DISTRIBUTION_MIN_WIDTH, max(3.2, 0.9 * len(controllers) + 1.2) * ncols)   # room for the title
     fig, panels = plt.subplots(nrows, ncols, squeeze=False, layout="constrained", sharey=True,
-                               figsize=(max(3.2, 0.9 * len(controllers) + 1.2) * ncols, 3.0 * nrows))
+                               figsize=(width, 3.0 * nrows))
     for extra in range(len(groups), nrows * ncols):
         panels[extra // ncols][extra % ncols].set_visible(False)
     for k, (cell, g) in enumerate(groups):
