@@ -129,6 +129,9 @@ NATIVE_FMUS = {
         ("auv_model", "fmu_controller", "fmu_common", "fmu_native")),
 }
 """Every native FMU, by name (cosim/fmus/builder.py lists them in FMUS with script None)."""
+PORTS_OF = {"AUVPlantNative": "AUVPlant", "GuidanceNative": "Guidance"}
+"""Native FMUs whose ports are their Python twin's, variable for variable (tests/test_native_plant.py and
+tests/test_native_guidance.py check it): the docs' port tables and the case-file reference show the twin's."""
 
 
 def spec_of(path: Path) -> NativeFmu:

@@ -112,7 +112,7 @@ def _table(model: type[BaseModel]) -> list[str]:
 def _fmu_ports_links() -> str:
     """Where each FMU a case can name has its ports and parameters (docs/hosting.md's generated tables)."""
     from cosim.fmus.builder import FMUS
-    from cosim.interop.ports import SAME_PORTS
+    from cosim.fmus.native import PORTS_OF as SAME_PORTS
 
     links = [f"[{name}](hosting.md#{SAME_PORTS.get(name, name).lower()}fmu)"
              + (f" (the ports of {SAME_PORTS[name]})" if name in SAME_PORTS else "") for name in FMUS]
