@@ -22,3 +22,14 @@ def test_same_and_differing_runs(tmp_path, capsys):
     assert "differ: plant.psi" in capsys.readouterr().out
     _write(b, "ftmpc.csv", base.iloc[:1])
     assert main([str(a), str(b)]) == 1
+
+
+def test_a_missing_or_empty_results_folder_is_one_line_and_exit_2(tmp_path, capsys):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "a" / "ftmpc.csv").write_text("time,x\n0,1\n")
+    for args in (["nothere", str(tmp_path / "a")], [str(tmp_path / "a"), "nothere"], [str(tmp_path / "empty"),
+                                                                                       str(tmp_path / "a")]):
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and "not a results folder" in err and "Traceback" not in err

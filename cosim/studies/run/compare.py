@@ -10,8 +10,11 @@ every file matches, 1 otherwise (each difference listed).
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Optional, Sequence
+
+from cosim.output.pipes import closed_pipe
 
 __all__ = ["compare", "main"]
 
@@ -46,10 +49,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("b", type=Path)
     ap.add_argument("--ignore", action="append", default=None, help="a column not to compare (repeatable)")
     args = ap.parse_args(argv)
-    lines = compare(args.a, args.b, tuple(args.ignore) if args.ignore else ("controller.solve_time",))
-    print("\n".join(lines))
-    bad = sum(line.startswith("DIFFERS") for line in lines)
-    print(f"{len(lines)} files, {bad} differ")
+    missing = next((f for f in (args.a, args.b) if not f.is_dir()), None)
+    if missing is not None:
+        print(f"error: {missing} is not a results folder (no such directory)", file=sys.stderr)
+        return 2
+    try:
+        lines = compare(args.a, args.b, tuple(args.ignore) if args.ignore else ("controller.solve_time",))
+    except FileNotFoundError as exc:
+        print(f"error: {exc}: not a results folder", file=sys.stderr)
+        return 2
+    try:
+        print("\n".join(lines))
+        bad = sum(line.startswith("DIFFERS") for line in lines)
+        print(f"{len(lines)} files, {bad} differ")
+    except BrokenPipeError:
+        return closed_pipe()
     return 1 if bad else 0
 
 
