@@ -53,7 +53,7 @@ static void reset_core(Instance *in) {
 }
 
 static int check_vr(const Instance *in, const char *function, fmi2ValueReference vr, VarType type) {
-    static const char *TYPE[] = {"Real", "Boolean", "String"};
+    static const char *TYPE[] = {"Real", "Boolean", "String", "Integer"};
     if (vr >= N_VARS) {
         log_msg(in, fmi2Error, "%s: unknown value reference %u (this FMU has 0 .. %d)", function, vr, N_VARS - 1);
         return 0;
@@ -308,21 +308,41 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return fmi2OK;
 }
 
-/* This FMU has no Integer variables: any value reference is unknown. */
-static fmi2Status no_such_type(fmi2Component c, const char *function, size_t nvr, const fmi2ValueReference vr[]) {
+/* An FMU with no Integer variables (the plant, the guidance): any value reference is unknown to these. */
+static int no_integers(fmi2Component c, const char *function, size_t nvr, const fmi2ValueReference vr[]) {
     Instance *in = (Instance *)c;
-    if (in == NULL) return fmi2Error;
-    if (nvr == 0) return fmi2OK;
-    log_msg(in, fmi2Error, "%s: value reference %u: this FMU has no variable of that type", function,
-            vr ? vr[0] : 0u);
-    return fmi2Error;
+    fmi2ValueReference k;
+    for (k = 0; k < N_VARS; k++)
+        if (VARS[k].type == VAR_INTEGER) return 0;
+    if (in != NULL && nvr > 0)
+        log_msg(in, fmi2Error, "%s: value reference %u: this FMU has no variable of that type", function,
+                vr ? vr[0] : 0u);
+    return 1;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    (void)value; return no_such_type(c, "fmi2GetInteger", nvr, vr);
+    Instance *in = (Instance *)c, trial;
+    const Instance *from;
+    if (no_integers(c, "fmi2GetInteger", nvr, vr)) return c != NULL && nvr == 0 ? fmi2OK : fmi2Error;
+    from = reading(in, "fmi2GetInteger", vr, nvr, value, VAR_INTEGER, &trial);
+    size_t i;
+    if (from == NULL) return fmi2Error;
+    for (i = 0; i < nvr; i++)
+        value[i] = (fmi2Integer)(VARS[vr[i]].causality == CAUS_OUTPUT ? from : in)->c.v[vr[i]];
+    return fmi2OK;
 }
+
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    (void)value; return no_such_type(c, "fmi2SetInteger", nvr, vr);
+    Instance *in = (Instance *)c;
+    size_t i;
+    if (no_integers(c, "fmi2SetInteger", nvr, vr)) return c != NULL && nvr == 0 ? fmi2OK : fmi2Error;
+    if (in == NULL || !in_phase(in, "fmi2SetInteger", P_INST | P_INIT | P_STEP)) return fmi2Error;
+    if (nvr > 0 && (vr == NULL || value == NULL)) return fmi2Error;
+    for (i = 0; i < nvr; i++)
+        if (!check_vr(in, "fmi2SetInteger", vr[i], VAR_INTEGER) || !settable(in, "fmi2SetInteger", vr[i]))
+            return fmi2Error;
+    for (i = 0; i < nvr; i++) in->c.v[vr[i]] = (double)value[i];   /* exact: an fmi2Integer fits a double */
+    return fmi2OK;
 }
 
 /* ------------------------------------------------------------------ the step */

@@ -9,7 +9,7 @@
 
 #include "fmi2Functions.h"
 
-typedef enum { VAR_REAL, VAR_BOOLEAN, VAR_STRING } VarType;
+typedef enum { VAR_REAL, VAR_BOOLEAN, VAR_STRING, VAR_INTEGER } VarType;   /* Integers held as doubles in Core.v */
 typedef enum { CAUS_INPUT, CAUS_PARAMETER, CAUS_OUTPUT } Causality;
 typedef enum { CHECK_NONE, CHECK_FINITE, CHECK_RANGE, CHECK_LIMIT, CHECK_CHOICES } Check;
 typedef struct {

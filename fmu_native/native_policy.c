@@ -163,13 +163,14 @@ int refusal(const Instance *in, fmi2ValueReference vr, char *out, size_t n) {
         }
         return 1;
     }
-    if (vi->type != VAR_REAL || vi->check == CHECK_NONE) return 0;
+    if ((vi->type != VAR_REAL && vi->type != VAR_INTEGER) || vi->check == CHECK_NONE) return 0;
     if (vi->lo <= v && v <= vi->hi) {    /* false for NaN */
         double lo = vi->min_param >= 0 ? in->c.v[vi->min_param] : -INFINITY;
         double hi = vi->max_param >= 0 ? in->c.v[vi->max_param] : INFINITY;
         char a[40] = "None", b[40] = "None";
         if (lo <= v && v <= hi) return 0;
         py_repr(v, r, sizeof r);
+        if (vi->type == VAR_INTEGER) snprintf(r, sizeof r, "%.0f", v);   /* Python's repr of an int */
         if (vi->min_param >= 0) py_repr(lo, a, sizeof a);
         if (vi->max_param >= 0) py_repr(hi, b, sizeof b);
         snprintf(out, n, "%s = %s is outside [%s, %s] = [%s, %s]%s", vi->name, r,
@@ -178,6 +179,7 @@ int refusal(const Instance *in, fmi2ValueReference vr, char *out, size_t n) {
         return 1;
     }
     py_repr(v, r, sizeof r);
+    if (vi->type == VAR_INTEGER) snprintf(r, sizeof r, "%.0f", v);
     if (!isfinite(v)) snprintf(out, n, "%s = %s is not finite", vi->name, r);
     else if (vi->check == CHECK_RANGE) snprintf(out, n, "%s = %s is outside its range %s", vi->name, r, vi->bound);
     else if (vi->check == CHECK_LIMIT) snprintf(out, n, "%s = %s is beyond its plausibility limit %s", vi->name, r, vi->bound);

@@ -121,7 +121,7 @@ def test_the_good_case_loads(tmp_path, test_fmus):
     (lambda t: t.replace('"source.count -> controller.u"', '"sauce.count -> controller.u"'),
      "unknown instance 'sauce'; instances: source, controller"),
     (lambda t: t.replace('fmu = "{gain}"', 'fmu = "FTMCP"'),
-     "[controllers.g] fmu: unknown FMU 'FTMCP'; use one of AUVPlant, FTMPC, BFTC, Guidance, AUVPlantNative, GuidanceNative or a path"),
+     "[controllers.g] fmu: unknown FMU 'FTMCP'; use one of AUVPlant, FTMPC, BFTC, Guidance, AUVPlantNative, GuidanceNative, FTMPCNative or a path"),
     (lambda t: t.replace('fmu = "{source}"', 'fmu = "missing.fmu"'), "missing.fmu does not exist"),
     (lambda t: t.replace("[fmus.controller]", "[fmus.controller]\ngain = 1"), "[fmus.controller] gain: unknown key"),
     (lambda t: t.replace("[controllers.g]", "[controllers.g]\nkind = 'x'"), "[controllers.g] kind: unknown key"),

@@ -25,12 +25,16 @@ from cosim.fmus import native
 
 from test_fmi_conformance import ERROR, NAMES, OK, Host
 
-WITH_NATIVE = NAMES + ["AUVPlantNative", "GuidanceNative"]   # the native FMUs answer the same calls the same way
+WITH_NATIVE = NAMES + ["AUVPlantNative", "GuidanceNative", "FTMPCNative"]   # the native FMUs answer the same calls the same way
+BASE = {"FTMPCNative": {"fault_info": "oracle", "disturbance_estimation": False}}
+"""parameters an FMU needs set before its other start values initialise (FTMPCNative refuses FTMPC's defaults:
+the offset-free law with detection, docs/native_ftmpc.md)"""
 
 # non-default parameters that change what initialisation builds (the plant's model, the MPC's horizon and
 # main thrust, the guidance law)
 CHANGED = {"AUVPlant": {"m": 35.0, "psi0": 0.3}, "AUVPlantNative": {"m": 35.0, "psi0": 0.3}, "FTMPC": {"horizon": 20, "Tm": 70.0},
-           "BFTC": {"Tm": 70.0}, "Guidance": {"mode": "los"}, "GuidanceNative": {"mode": "los"}}
+           "BFTC": {"Tm": 70.0}, "Guidance": {"mode": "los"}, "GuidanceNative": {"mode": "los"},
+           "FTMPCNative": {**BASE["FTMPCNative"], "Tm": 70.0, "d_bar_N": 0.2}}
 # outputs that are wall-clock measurements, not results
 CLOCKS = {"solve_time", "iteration_time", "step_time"}
 
@@ -57,7 +61,7 @@ def set_experiment(h: Host, start: float = 0.0, stop: float | None = None) -> in
 
 def initialise(h: Host, parameters: dict, start: float = 0.0, stop: float | None = None) -> None:
     assert set_experiment(h, start, stop) == OK
-    assert h.set_named(parameters) == OK
+    assert h.set_named({**BASE.get(h.md.coSimulation.modelIdentifier, {}), **parameters}) == OK
     assert h.raw["fmi2EnterInitializationMode"](h.c) == OK
     assert h.raw["fmi2ExitInitializationMode"](h.c) == OK
 
@@ -150,7 +154,9 @@ def test_a_state_restored_into_an_instance_that_ran_on_since_continues_as_its_so
 @pytest.mark.parametrize("source, target", [("Guidance", "AUVPlant"), ("Guidance", "FTMPC"), ("AUVPlant", "AUVPlantNative"),
                                             ("AUVPlantNative", "AUVPlant"),
                                             ("AUVPlant", "BFTC"), ("FTMPC", "Guidance"), ("Guidance", "GuidanceNative"),
-                                            ("GuidanceNative", "Guidance"), ("AUVPlantNative", "GuidanceNative")])
+                                            ("GuidanceNative", "Guidance"), ("AUVPlantNative", "GuidanceNative"),
+                                            ("FTMPC", "FTMPCNative"), ("FTMPCNative", "FTMPC"),
+                                            ("GuidanceNative", "FTMPCNative")])
 def test_another_fmus_state_is_refused_and_the_instance_steps_on_unchanged(host, source, target):
     s, t, twin = host(source), host(target), host(target)
     initialise(s, {})
@@ -278,7 +284,8 @@ def loop(plant: Host, controller: Host, n: int) -> list[list[float]]:
 
 
 @pytest.mark.parametrize("plant_name, controller_name, rounds", [("AUVPlant", "FTMPC", 20),
-                                                                  ("AUVPlantNative", "BFTC", 5)])
+                                                                  ("AUVPlantNative", "BFTC", 5),
+                                                                  ("AUVPlantNative", "FTMPCNative", 5)])
 def test_four_closed_loops_in_four_threads_equal_the_same_loops_one_after_the_other(fmus, plant_name,
                                                                                      controller_name, rounds):
     """Issue 29's done-when: four FTMPC/AUVPlant loops stepped from four threads, 20 times in a row, with no
@@ -291,6 +298,8 @@ def test_four_closed_loops_in_four_threads_equal_the_same_loops_one_after_the_ot
     for i, (plant, controller) in enumerate(pairs):        # each loop its own vehicle and controller
         initialise(plant, {"psi0": 0.1 * i})
         initialise(controller, {"horizon": 10 + 5 * i} if controller_name == "FTMPC" else {"Tm": 40.0 + 10 * i})
+        if controller_name == "FTMPCNative":   # one thread's latched stuck rudder: another mode in the loops
+            assert controller.set_named({"fault_rudder_stuck_at_current": i % 2 == 1}) == OK
     states = [(serialise(p), serialise(c)) for p, c in pairs]
 
     def restart(i):

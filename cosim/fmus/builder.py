@@ -3,7 +3,7 @@
 pythonfmu's builder writes each FMU (resources, model description); its linux64 and win64 binaries
 are then replaced by the project's own (``cosim.fmus.binary``, source ``fmu_common/native/fmi2_python.c``;
 no win64 binary without MinGW-w64).
-``AUVPlantNative`` and ``GuidanceNative`` are C with no Python in them, built by :mod:`cosim.fmus.native`.
+``AUVPlantNative``, ``GuidanceNative`` and ``FTMPCNative`` are C with no Python in them, built by :mod:`cosim.fmus.native`.
 pythonfmu's builder imports the FMU's script in this process and inserts folders into ``sys.path``;
 ``build_one`` puts ``sys.path`` back as it was afterwards.
 
@@ -48,6 +48,7 @@ FMUS = {
     "Guidance": FmuSpec("Guidance", ROOT / "fmu_controller" / "guidance_slave.py"),
     "AUVPlantNative": FmuSpec("AUVPlantNative", None),   # the plant in C, no Python (cosim.fmus.native)
     "GuidanceNative": FmuSpec("GuidanceNative", None),   # the guidance in C, no Python (cosim.fmus.native)
+    "FTMPCNative": FmuSpec("FTMPCNative", None),         # FTMPC's paper law with the oracle in C (cosim.fmus.native)
 }
 
 

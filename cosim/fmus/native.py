@@ -1,7 +1,7 @@
 """The native FMUs: FMI 2.0 co-simulation FMUs with no Python in them, each the twin of a Python FMU.
 
 ``AUVPlantNative.fmu`` is AUVPlant.fmu's plant (its still-water part), ``GuidanceNative.fmu`` is
-Guidance.fmu. One builder makes both (:data:`NATIVE_FMUS`, a :class:`NativeFmu` each); what goes in
+Guidance.fmu, ``FTMPCNative.fmu`` FTMPC.fmu's paper law with oracle fault information (docs/native_ftmpc.md). One builder makes them all (:data:`NATIVE_FMUS`, a :class:`NativeFmu` each); what goes in
 (everything generated at build time, nothing of it committed):
 
 * ``modelDescription.xml``: the Python FMU's own, made by the same class from the same declarations
@@ -68,6 +68,8 @@ class NativeFmu:
     """writes the model's generated C (CasADi) into the folder; returns lines for model.h and model.c"""
     note: Callable[[], str] = lambda: "C, no Python"
     """appended to the model description's description"""
+    include_dirs: tuple[str, ...] = ()
+    """folders of ``sources/`` on the include path besides ``sources/`` itself (``generate`` fills them)"""
 
     @property
     def sources(self) -> tuple[str, ...]:
@@ -111,6 +113,32 @@ def _plant_dynamics(folder: Path, by_name: dict[str, int]) -> tuple[list[str], l
     return header, source
 
 
+def _ftmpc_slave():
+    from fmu_controller.fmus.ftmpc import FTMPC
+
+    return FTMPC(instance_name="dummyInstance", resources=str(ROOT / "fmu_controller"))
+
+
+FTMPC_DAQP_UNITS = tuple(f"daqp_{p.name}" for p in sorted((ROOT / "third_party" / "daqp" / "src").glob("*.c")))
+"""DAQP's C sources in FTMPCNative's ``sources/`` (renamed: ``api.c`` and ``utils.c`` are generic names)."""
+
+
+def _ftmpc_numerics(folder: Path, by_name: dict[str, int]) -> tuple[list[str], list[str]]:
+    """ftmpc_numerics.c (CasADi, cosim.fmus.native_ftmpc.codegen at the default build options) and DAQP 0.5.1
+    (third_party/daqp: its sources, its headers in ``daqp/`` as the generated conic includes them)."""
+    from cosim.fmus.native_ftmpc.codegen import generate
+
+    generate(folder)
+    daqp = ROOT / "third_party" / "daqp"
+    (folder / "daqp").mkdir(exist_ok=True)
+    for header in sorted((daqp / "include" / "daqp").glob("*.h")):
+        shutil.copy(header, folder / "daqp" / header.name)
+    for source in sorted((daqp / "src").glob("*.c")):
+        shutil.copy(source, folder / f"daqp_{source.name}")
+    shutil.copy(daqp / "LICENSE", folder / "daqp" / "LICENSE")
+    return [], []
+
+
 def _casadi_note() -> str:
     import casadi
 
@@ -127,6 +155,11 @@ NATIVE_FMUS = {
     "GuidanceNative": NativeFmu(
         "GuidanceNative", _guidance_slave, ("guidance.c", "guidance_state.h"), "guidance_state.h", ("guidance.c",),
         ("auv_model", "fmu_controller", "fmu_common", "fmu_native")),
+    "FTMPCNative": NativeFmu(
+        "FTMPCNative", _ftmpc_slave, ("ftmpc.c", "ftmpc_state.h"), "ftmpc_state.h",
+        ("ftmpc.c", "ftmpc_numerics.c", *FTMPC_DAQP_UNITS),
+        ("auv_model", "fmu_controller", "fmu_common", "fmu_native", "third_party/daqp", "cosim/fmus/native_ftmpc"),
+        generate=_ftmpc_numerics, note=_casadi_note, include_dirs=("daqp",)),
 }
 """Every native FMU, by name (cosim/fmus/builder.py lists them in FMUS with script None)."""
 
@@ -228,20 +261,20 @@ def _c_double(value: float) -> str:
 
 def _row(slave, v, by_name: dict[str, int], slots: dict[str, int]) -> str:
     """The VarInfo initializer of variable ``v`` (native_instance.h)."""
-    from pythonfmu import Boolean, Real, String
+    from pythonfmu import Boolean, Integer, Real, String
 
     meta = slave._meta[v.name]
     choices, min_parameter, max_parameter, _ = meta.get("rule") or (None, None, None, False)
-    kind = {Real: "VAR_REAL", Boolean: "VAR_BOOLEAN", String: "VAR_STRING"}.get(type(v))
+    kind = {Real: "VAR_REAL", Boolean: "VAR_BOOLEAN", String: "VAR_STRING", Integer: "VAR_INTEGER"}.get(type(v))
     if kind is None:
-        raise RuntimeError(f"{v.name}: only Real, Boolean and String variables are supported")
+        raise RuntimeError(f"{v.name}: only Real, Integer, Boolean and String variables are supported")
     causality = {"input": "CAUS_INPUT", "parameter": "CAUS_PARAMETER", "output": "CAUS_OUTPUT"}[meta["causality"]]
     if kind == "VAR_STRING" and causality != "CAUS_PARAMETER":
         raise RuntimeError(f"{v.name}: a String must be a parameter in the native FMU")
     start = getattr(slave, v.name)
     unit = f" {meta['unit']}" if meta["unit"] and meta["unit"] != "1" else ""
     lo, hi, check, bound = float("-inf"), float("inf"), "CHECK_NONE", ""
-    if kind == "VAR_REAL" and causality != "CAUS_OUTPUT":
+    if kind in ("VAR_REAL", "VAR_INTEGER") and causality != "CAUS_OUTPUT":
         if meta["min"] is not None or meta["max"] is not None:   # SafeSlave.refusal: "outside its range"
             lo = -float("inf") if meta["min"] is None else float(meta["min"])
             hi = float("inf") if meta["max"] is None else float(meta["max"])
@@ -312,7 +345,7 @@ def generate_sources(spec: NativeFmu, folder: Path, guid: str = "{00000000-0000-
 
 def _guid(folder: Path, xml: str) -> str:
     digest = hashlib.sha256(xml.encode())
-    for f in sorted(folder.iterdir()):
+    for f in sorted(p for p in folder.rglob("*") if p.is_file()):   # (FTMPCNative's DAQP headers in daqp/)
         if f.name not in GENERATED:
             digest.update(f.read_bytes())
     return "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=5)) + "}"
@@ -323,6 +356,7 @@ def compile_binary(spec: NativeFmu, sources: Path, out: Path, compiler: str, win
     """Compile the FMU's C sources into one shared library ``out`` (RuntimeError with the compiler's output)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = [compiler, "-O2", "-std=c99", "-Wall", "-shared", "-I", str(sources),
+           *(arg for d in spec.include_dirs for arg in ("-I", str(sources / d))),
            "-DCASADI_SYMBOL_EXPORT=", "-o", str(out), *(str(sources / s) for s in spec.sources)]
     cmd += ["-static-libgcc"] if windows else ["-fPIC", "-fvisibility=hidden", "-lm"]
     result = subprocess.run(cmd, capture_output=True, text=True)
