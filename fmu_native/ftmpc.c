@@ -37,7 +37,6 @@
 #include "native_instance.h"
 #include "ftmpc_numerics.h"
 
-#define PI 3.141592653589793
 #define EFFECTIVENESS_RESOLUTION 1e-3   /* tube_mpc.EFFECTIVENESS_RESOLUTION */
 #define RUDDER_SENSOR_TOL 1e-6          /* controller.RUDDER_SENSOR_TOL (ideal sensors: nothing added) */
 #define W_BAR_FLOOR 1e-9                /* (inside disturbance_box) */
@@ -98,40 +97,23 @@ static int call(eval_t f, work_t work, checkout_t checkout, release_t release, c
     call(name, name##_work, name##_checkout, name##_release, args, (int)(sizeof args / sizeof *args), res, \
          (int)(sizeof res / sizeof *res))
 
-/* The functions of m optimised inputs (qp_<m>, condense_<m>, make_tube_<m>) and of a mode (prep, post). */
-static int qp(int m, const double **a, double **r) {
-    return m == 3 ? call(qp_3, qp_3_work, qp_3_checkout, qp_3_release, a, 12, r, 4)
-                  : call(qp_2, qp_2_work, qp_2_checkout, qp_2_release, a, 12, r, 4);
-}
+/* The functions of m optimised inputs (qp_<m>, condense_<m>, make_tube_<m>) and of mode k (prep, post). */
+#define CALL_N(name, a, n_in, r, n_out) call(name, name##_work, name##_checkout, name##_release, a, n_in, r, n_out)
+static int qp(int m, const double **a, double **r) { return m == 3 ? CALL_N(qp_3, a, 12, r, 4) : CALL_N(qp_2, a, 12, r, 4); }
 static int condense(int m, const double **a, double **r) {
-    return m == 3 ? call(condense_3, condense_3_work, condense_3_checkout, condense_3_release, a, 7, r, 5)
-                  : call(condense_2, condense_2_work, condense_2_checkout, condense_2_release, a, 7, r, 5);
+    return m == 3 ? CALL_N(condense_3, a, 7, r, 5) : CALL_N(condense_2, a, 7, r, 5);
 }
 static int make_tube(int m, const double **a, double **r) {
-    return m == 3 ? call(make_tube_3, make_tube_3_work, make_tube_3_checkout, make_tube_3_release, a, 7, r, 8)
-                  : call(make_tube_2, make_tube_2_work, make_tube_2_checkout, make_tube_2_release, a, 7, r, 8);
+    return m == 3 ? CALL_N(make_tube_3, a, 7, r, 8) : CALL_N(make_tube_2, a, 7, r, 8);
 }
 static int prep(int k, const double **a, double **r) {
-    return k == 0 ? call(prep_healthy, prep_healthy_work, prep_healthy_checkout, prep_healthy_release, a, 14, r, 6)
-                  : call(prep_fault, prep_fault_work, prep_fault_checkout, prep_fault_release, a, 14, r, 6);
+    return k == 0 ? CALL_N(prep_healthy, a, 14, r, 6) : CALL_N(prep_fault, a, 14, r, 6);
 }
 static int post(int k, const double **a, double **r) {
-    return k == 0 ? call(post_healthy, post_healthy_work, post_healthy_checkout, post_healthy_release, a, 14, r, 1)
-                  : call(post_fault, post_fault_work, post_fault_checkout, post_fault_release, a, 14, r, 1);
+    return k == 0 ? CALL_N(post_healthy, a, 14, r, 1) : CALL_N(post_fault, a, 14, r, 1);
 }
 
 /* ------------------------------------------------------------------ Python's arithmetic */
-
-/* auv_model.model.ssa: (angle + pi) % (2 pi) - pi with Python's remainder, in [-pi, pi) (as guidance.c). */
-static double ssa(double angle) {
-    double a = angle + PI, b = 2.0 * PI, mod = fmod(a, b);
-    if (mod != 0.0) {
-        if ((b < 0) != (mod < 0)) mod += b;
-    } else {
-        mod = copysign(0.0, b);
-    }
-    return mod - PI;
-}
 
 /* fmu_controller.mpc.lateral.steady_surge_speed (Table 1's X_uu, X_u: the parameters are checked to be
  * Table 1's, the generated prediction holds them). */
@@ -440,7 +422,7 @@ static int sample(Instance *in, double t) {
     md = &s->mode[k];
     m = md->m;
     n_w = FT_MOVES * m + 4;
-    x[0] = ssa(v[VR_psi] - v[VR_psi_ref]); x[1] = v[VR_v]; x[2] = v[VR_r];
+    x[0] = py_ssa(v[VR_psi] - v[VR_psi_ref]); x[1] = v[VR_v]; x[2] = v[VR_r];
     memcpy(x + 3, s->last_Theta, sizeof s->last_Theta);   /* Theta_on_way */
     if (stuck) x[6] = alpha;
     x[7] = v[VR_u];

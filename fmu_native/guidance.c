@@ -94,17 +94,6 @@ static double py_hypot(double a, double b) {
     return max * sqrt(csum - 1.0 + frac1);
 }
 
-/* auv_model.model.ssa: (angle + pi) % (2 pi) - pi with Python's (NumPy's) remainder, in [-pi, pi). */
-static double ssa(double angle) {
-    double a = angle + PI, b = 2.0 * PI, mod = fmod(a, b);
-    if (mod != 0.0) {
-        if ((b < 0) != (mod < 0)) mod += b;
-    } else {
-        mod = copysign(0.0, b);
-    }
-    return mod - PI;
-}
-
 /* ------------------------------------------------------------------ parse_waypoints */
 
 /* The length of the whitespace character at p (str.isspace: ASCII and the Unicode spaces, as UTF-8), or 0. */
@@ -262,7 +251,7 @@ done:
 /* _output: psi_ref wrapped, the reference point and the distance to it. */
 static void publish(Instance *in, double psi_ref, double x, double y, double x_ref, double y_ref) {
     double *v = in->c.v;
-    v[VR_psi_ref] = ssa(psi_ref);
+    v[VR_psi_ref] = py_ssa(psi_ref);
     v[VR_x_ref] = x_ref;
     v[VR_y_ref] = y_ref;
     v[VR_position_error] = py_hypot(x - x_ref, y - y_ref);

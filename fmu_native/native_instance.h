@@ -66,6 +66,7 @@ void py_repr_str(const char *s, char *out, size_t n);
 void log_msg(const Instance *in, fmi2Status status, const char *fmt, ...);
 fmi2Status fail(Instance *in, const char *fmt, ...);
 int refusal(const Instance *in, fmi2ValueReference vr, char *out, size_t n);
+double py_ssa(double angle);   /* auv_model.model.ssa, bit for bit */
 int first_refused(const Instance *in, Causality causality, char *out, size_t n);
 int first_nonfinite_output(const Instance *in);
 fmi2Status refuse_step(Instance *in, double t, const char *reason);

@@ -137,6 +137,17 @@ fmi2Status fail(Instance *in, const char *fmt, ...) {
     return fmi2Error;
 }
 
+/* auv_model.model.ssa: (angle + pi) % (2 pi) - pi with Python's (NumPy's) remainder, in [-pi, pi). */
+double py_ssa(double angle) {
+    double a = angle + 3.141592653589793, b = 2.0 * 3.141592653589793, mod = fmod(a, b);
+    if (mod != 0.0) {
+        if ((b < 0) != (mod < 0)) mod += b;
+    } else {
+        mod = copysign(0.0, b);
+    }
+    return mod - 3.141592653589793;   /* numpy.pi */
+}
+
 /* ------------------------------------------------------------------ the input policy */
 
 /* Why the value of variable vr is refused (SafeSlave.refusal: not finite, outside its declared range,

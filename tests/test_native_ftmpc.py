@@ -24,6 +24,7 @@ from cosim.engine.system import build_system
 from cosim.fmus import native
 from cosim.fmus.builder import ensure_built
 from cosim.hosting.instance import FmuError, FmuInstance
+from test_native_guidance import _initialisation_refusal as guidance_refusal
 from test_native_plant import assert_twin_description
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -158,14 +159,7 @@ REFUSED = [
 
 
 def _initialisation_refusal(path, parameters) -> str:
-    with FmuInstance(path, "controller") as f:
-        with pytest.raises(FmuError, match="exitInitializationMode"):
-            f.initialize(parameters=parameters)
-        text = [m.message for m in f.messages if m.status in ("ERROR", "FATAL")][0]
-        with pytest.raises(FmuError, match="instance failed earlier"):
-            f.do_step(0.0, 0.01)
-        assert all(math.isfinite(v) for v in f.get(["T1", "T2", "T3", "delta_R_cmd", "cost"]).values())
-        return text.split("initialisation failed: ", 1)[1].splitlines()[0]
+    return guidance_refusal(path, parameters, "controller", ["T1", "T2", "T3", "delta_R_cmd", "cost"])
 
 
 @pytest.mark.parametrize("changed, said", REFUSED, ids=[next(iter(c)) + "=" + str(next(iter(c.values())))
@@ -223,3 +217,27 @@ def test_outputs_it_does_not_compute_are_defined(native_ftmpc):
         assert out == {"x_est": 3.0, "u_est": 1.2, "v_est": 0.1, "x_var": 0.0, "psi_innov": 0.0, "rudder_cusum": 0.0,
                        "T1_glr": 0.0, "T1_effectiveness_est": 1.0, "T2_effectiveness_est": 1.0}
 
+
+# ------------------------------------------------------------------ the benchmark's C host
+def test_the_c_host_benchmark_runs_ftmpcnative_without_python_and_agrees_with_ftmpc(native_ftmpc, fmus):
+    """python -m cosim.hosting.ftmpc_bench's loop, short: the C host's commands are FTMPC.fmu's (FMPy)."""
+    from cosim.hosting import ftmpc_bench as bench
+
+    steps = bench.FAULT_STEP + 100                              # past the rudder's fault
+    times, native_commands = bench.c_host(fmus["AUVPlantNative"], native_ftmpc, steps)   # asserts no libpython
+    _, python_commands = bench.fmpy_host(fmus["AUVPlantNative"], fmus["FTMPC"], steps)
+    assert 0 < times[0] <= times[1] <= times[2]
+    assert np.max(np.abs(np.subtract(native_commands, python_commands))) <= TOLERANCE
+    assert native_commands[2] == 50.0 and python_commands[1] != 0.0
+
+
+def test_the_win64_dlls_run_under_wine_in_the_mingw_c_host_and_agree_with_linux(native_ftmpc, fmus):
+    from cosim.hosting import ftmpc_bench as bench
+    from test_native_plant import _wine_or_skip
+
+    _wine_or_skip()
+    steps = bench.FAULT_STEP + 100
+    _, linux = bench.c_host(fmus["AUVPlantNative"], native_ftmpc, steps)
+    times, windows = bench.c_host(fmus["AUVPlantNative"], native_ftmpc, steps, windows=True)
+    assert times[0] > 0
+    assert np.max(np.abs(np.subtract(windows, linux))) <= 1e-9      # MinGW's libm against glibc's

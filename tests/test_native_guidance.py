@@ -176,14 +176,16 @@ def test_los_at_a_legs_end_at_the_acceptance_radius_and_past_the_last_waypoint(n
 
 
 # ------------------------------------------------------------------ the refusals, word for word
-def _initialisation_refusal(path, parameters) -> str:
-    with FmuInstance(path, "guidance") as f:
+def _initialisation_refusal(path, parameters, instance: str = "guidance", outputs=OUTPUTS) -> str:
+    """The reason fmi2ExitInitializationMode gives for refusing ``parameters`` (the outputs still finite, the
+    instance failed: a step is refused)."""
+    with FmuInstance(path, instance) as f:
         with pytest.raises(FmuError, match="exitInitializationMode"):
             f.initialize(parameters=parameters)
         text = [m.message for m in f.messages if m.status in ("ERROR", "FATAL")][0]
         with pytest.raises(FmuError, match="instance failed earlier"):
             f.do_step(0.0, 0.01)
-        assert all(math.isfinite(v) for v in f.get(OUTPUTS).values())
+        assert all(math.isfinite(v) for v in f.get(outputs).values())
         return text.split("initialisation failed: ", 1)[1].splitlines()[0]
 
 

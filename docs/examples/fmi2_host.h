@@ -1,6 +1,7 @@
-/* What the example C hosts (native_plant_host.c, native_loop_host.c) share: loading an FMU's shared
- * library (dlopen on Linux, LoadLibrary on Windows), its FMI 2.0 co-simulation functions, a logger, a
- * status check, reading a header line of stdin, and whether a libpython is mapped into the process (Linux). */
+/* What the example C hosts (native_plant_host.c, native_loop_host.c, native_ftmpc_host.c) share: loading an
+ * FMU's shared library (dlopen on Linux, LoadLibrary on Windows), its FMI 2.0 co-simulation functions, a
+ * logger, a status check, reading a header line of stdin, the --string option, a monotonic clock, and
+ * whether a libpython is mapped into the process (Linux). */
 #ifndef FMI2_HOST_H
 #define FMI2_HOST_H
 
@@ -8,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #ifdef _WIN32
 #include <windows.h>
@@ -87,6 +89,29 @@ static int read_list(const char *tag, int *n, unsigned *vr, double *value, unsig
         if (vr2 && scanf("%u", &vr2[i]) != 1) return 0;
     }
     return 1;
+}
+
+/* argv[*i] is "--string" and argv[*i + 1] "VR=TEXT": the String parameter appended to svr, sval (n of them),
+ * *i moved past it; 0 otherwise. */
+static int string_option(int *i, int argc, char **argv, unsigned *svr, fmi2String *sval, int *n) {
+    if (strcmp(argv[*i], "--string") != 0 || *i + 1 >= argc || *n >= MAXV || !strchr(argv[*i + 1], '=')) return 0;
+    svr[*n] = (unsigned)strtoul(argv[++*i], NULL, 10);
+    sval[(*n)++] = strchr(argv[*i], '=') + 1;
+    return 1;
+}
+
+/* A monotonic clock [s]. */
+static double now(void) {
+#ifdef _WIN32
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+#else
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+#endif
 }
 
 /* 1 when a libpython is mapped into this process (Linux; 0 elsewhere). */

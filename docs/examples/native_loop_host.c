@@ -38,14 +38,8 @@ int main(int argc, char **argv) {
     char tag[4];
     int np, nq, nc, nl, no, ng, ns = 0, steps, k, i;
 
-    for (i = 5; i < argc; i++) {
-        if (strcmp(argv[i], "--string") == 0 && i + 1 < argc && ns < MAXV && strchr(argv[i + 1], '=')) {
-            svr[ns] = (unsigned)strtoul(argv[++i], NULL, 10);
-            sval[ns++] = strchr(argv[i], '=') + 1;
-        } else {
-            argc = 0;
-        }
-    }
+    for (i = 5; i < argc; i++)
+        if (!string_option(&i, argc, argv, svr, sval, &ns)) argc = 0;
     if (argc < 5) {
         fprintf(stderr, "usage: %s <plant library> <plant GUID> <guidance library> <guidance GUID> "
                 "[--string VR=TEXT]... < loop\n", argv[0]);

@@ -20,22 +20,7 @@
  * stdout: one line per communication point, "t y_1 .. y_k" with 17 significant digits; the last
  * line says whether a libpython is mapped into the process (Linux). Exit 1 on a non-OK status.
  */
-#include <time.h>
-
 #include "fmi2_host.h"
-
-static double now(void) {
-#ifdef _WIN32
-    LARGE_INTEGER f, c;
-    QueryPerformanceFrequency(&f);
-    QueryPerformanceCounter(&c);
-    return (double)c.QuadPart / (double)f.QuadPart;
-#else
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-#endif
-}
 
 int main(int argc, char **argv) {
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
@@ -51,11 +36,7 @@ int main(int argc, char **argv) {
     for (i = 3; i < argc; i++) {
         if (strcmp(argv[i], "--time") == 0) timing = 1;
         else if (strcmp(argv[i], "--resources") == 0 && i + 1 < argc) resources = argv[++i];
-        else if (strcmp(argv[i], "--string") == 0 && i + 1 < argc && ns < MAXV && strchr(argv[i + 1], '=')) {
-            svr[ns] = (unsigned)strtoul(argv[++i], NULL, 10);
-            sval[ns++] = strchr(argv[i], '=') + 1;
-        }
-        else argc = 0;
+        else if (!string_option(&i, argc, argv, svr, sval, &ns)) argc = 0;
     }
     if (argc < 3) {
         fprintf(stderr, "usage: %s <FMU shared library> <GUID> [--resources URI] [--time] [--string VR=TEXT]... "
