@@ -131,10 +131,42 @@ def test_a_thruster_loss_is_refused_at_the_step(native_ftmpc, fmus, tmp_path):
         f.set({"fault_T2_effectiveness": 0.9995})      # rounds to 1 (TubeMPC.effectiveness4): accepted
         f.do_step(0.01, 0.01)
         before = f.get(["T1", "T2", "delta_R_cmd"])
-        f.set({"fault_T2_effectiveness": 0.5})
+        f.set({"fault_T2_effectiveness": 0.9994})     # rounds to 0.999: another mode, refused
         with pytest.raises(FmuError):
             f.do_step(0.02, 0.01)
         assert f.get(["T1", "T2", "delta_R_cmd"]) == before
+        assert any("fault_T2_effectiveness = 0.9994: FTMPCNative supports only healthy thrusters" in m.message
+                   for m in f.messages)
+
+
+def test_the_oracle_angle_is_checked_only_while_the_rudder_is_stuck(native_ftmpc, ftmpc_fmu):
+    """ControllerSlave.unchecked_inputs: an angle beyond the rudder's range is read (and refused) only while
+    fault_rudder_stuck is true; as FTMPC.fmu."""
+    for path in (native_ftmpc, ftmpc_fmu):
+        with FmuInstance(path, "controller") as f:
+            f.initialize(parameters=SLICE)
+            f.set({"fault_rudder_stuck_angle": 0.6})
+            f.do_step(0.0, 0.01)                                 # not stuck: not read
+            f.set({"fault_rudder_stuck": True})
+            with pytest.raises(FmuError):
+                f.do_step(0.01, 0.01)
+            assert any("fault_rudder_stuck_angle = 0.6 is outside its range" in m.message for m in f.messages)
+            f.set({"fault_rudder_stuck_angle": 0.5})
+            f.do_step(0.01, 0.01)
+            assert f.get(["delta_R_cmd", "fault_angle_est"]) == {"delta_R_cmd": 0.5, "fault_angle_est": 0.5}
+
+
+def test_a_case_file_can_choose_ftmpcnative(native_ftmpc, fmus, tmp_path):
+    """Validated as the master validates a case; case 1's conventional MPC over all actuators, oracle."""
+    text = (ROOT / "cosim" / "cases" / "case1.toml").read_text()
+    head, tail = text.split("[controllers.mpc_all]", 1)
+    assert 'fmu = "FTMPC"' in tail
+    (tmp_path / "native.toml").write_text(head + "[controllers.mpc_all]" + tail.replace('fmu = "FTMPC"',
+                                                                                        'fmu = "FTMPCNative"', 1))
+    system = build_system(load_case(tmp_path / "native.toml"), "mpc_all", {"fault_info": "oracle"})
+    assert Path(system.fmu("controller").fmu).name == "FTMPCNative.fmu"
+    out = run_system(dataclasses.replace(system, stop_time=2.0), "jacobi")
+    assert out["controller.fault_detected"].iloc[-1] and (out["controller.status"] == 0).all()
 
 
 # ------------------------------------------------------------------ refusals at initialisation
