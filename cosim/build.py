@@ -4,7 +4,7 @@ Without NAMEs it also writes, for every case in ``cosim/cases`` and each of its 
 SSP package ``build/<case>-<controller>.ssp`` and the OSP scenario ``build/<case>-scenario.json``
 (:mod:`cosim.interop.ssp`; rewritten only when their content changes; ``--no-ssp`` skips them).
 How FMUs are built: :mod:`cosim.fmus.builder` (pythonfmu) and :mod:`cosim.fmus.native`
-(``AUVPlantNative.fmu`` and ``GuidanceNative.fmu``, C; skipped with a note when there is no C compiler).
+(``AUVPlantNative.fmu``, ``GuidanceNative.fmu`` and ``FTMPCNative.fmu``, C; skipped with a note when there is no C compiler).
 """
 from __future__ import annotations
 
