@@ -137,10 +137,13 @@ def test_the_rudder_rules_at_one_instant():
 
 def test_a_fault_input_is_spelled_in_the_table_and_the_c_twin_only():
     """Issue 28's measure: the last fault input added is named in at most 5 non-test source files (now: the
-    table, and the native plant's C, whose value references are generated under the same names)."""
+    table; the C of the native plant and the native FTMPC, whose value references are generated under the same
+    names; the native FTMPC's benchmark, which injects that fault)."""
     from pathlib import Path
     root = Path(__file__).resolve().parent.parent
     sources = [p for pkg in ("auv_model", "fmu_common", "fmu_plant", "fmu_controller", "fmu_native", "cosim")
                for ext in ("*.py", "*.c", "*.h") for p in (root / pkg).rglob(ext)]
     spelled = sorted(str(p.relative_to(root)) for p in sources if "rudder_stuck_at_current" in p.read_text())
-    assert spelled == ["fmu_common/faults.py", "fmu_native/plant_step.c"]
+    assert len(spelled) <= 5 and "fmu_common/faults.py" in spelled
+    assert set(spelled) <= {"fmu_common/faults.py", "fmu_native/plant_step.c", "fmu_native/ftmpc.c",
+                            "cosim/hosting/ftmpc_bench.py"}, spelled
