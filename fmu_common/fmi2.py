@@ -40,9 +40,9 @@ from typing import Any, Callable, Optional
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Variability
 
-from .fmi2_state import KINDS, FAILED, INITIALISATION, INSTANTIATED, STEPPING, TERMINATED, FmuStateMixin
+from .fmi2_state import (KINDS, FAILED, INITIALISATION, INSTANTIATED, STEPPING, TERMINATED, FmuStateMixin,
+                         host_sets)
 from .status import ERROR, OK, WARNING, DISCARD, InputError
-
 
 _CLASSES: dict[str, type] = {}          # slave module name -> its slave class
 _GUIDS: dict[tuple, Optional[str]] = {}   # (modelDescription.xml, mtime, size) -> its guid
@@ -140,12 +140,12 @@ class Component(FmuStateMixin):
         self._getters = {k: {} for k in KINDS}
         self._setters = {INSTANTIATED: {k: {} for k in KINDS}, STEPPING: {k: {} for k in KINDS}}
         self._setters[INITIALISATION] = self._setters[INSTANTIATED]
-        for vr, (name, kind, causality, variability, var) in self.table.items():
+        for vr, row in self.table.items():
+            _, kind, causality, variability, var = row
             if kind not in KINDS:
                 continue
             self._getters[kind][vr] = var.getter
-            if causality in (Fmi2Causality.input, Fmi2Causality.parameter) and \
-                    variability != Fmi2Variability.constant and var.setter is not None:
+            if host_sets(row):
                 self._setters[INSTANTIATED][kind][vr] = var.setter
                 if causality == Fmi2Causality.input or variability == Fmi2Variability.tunable:
                     self._setters[STEPPING][kind][vr] = var.setter
@@ -328,8 +328,7 @@ class Component(FmuStateMixin):
     def _settable(self, row: tuple) -> Optional[str]:
         """Why variable ``row`` cannot be set now (None: it can)."""
         name, _, causality, variability, var = row
-        if causality not in (Fmi2Causality.input, Fmi2Causality.parameter) or variability == Fmi2Variability.constant \
-                or var.setter is None:
+        if not host_sets(row):
             return f"{name} is {_label(causality)}, {_label(variability)}: never set by the host"
         if self.state in (INSTANTIATED, INITIALISATION):
             return None

@@ -18,6 +18,14 @@ KINDS = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 """The FMI 2.0 value types and the Python type each value is converted to."""
 
 
+def host_sets(row: tuple) -> bool:
+    """True for a variable the host may set (before initialisation): an input or a parameter, not constant,
+    with a setter. ``row``: a Component table row (name, type, causality, variability, variable)."""
+    _, _, causality, variability, var = row
+    return causality in (Fmi2Causality.input, Fmi2Causality.parameter) and variability != Fmi2Variability.constant \
+        and var.setter is not None
+
+
 class FmuStateMixin:
     """The FMU state and the Initialization Mode outputs of a Component (its ``slave``, ``table``, ``state``)."""
 
@@ -46,10 +54,8 @@ class FmuStateMixin:
     def _values_set(self) -> tuple:
         """The experiment and (name, value) of every input and parameter as set now: what the outputs of
         an initialised instance depend on."""
-        return (self.experiment,) + tuple(
-            (row[0], row[4].getter()) for _, row in sorted(self.table.items())
-            if row[2] in (Fmi2Causality.input, Fmi2Causality.parameter) and row[3] != Fmi2Variability.constant
-            and row[4].setter is not None)
+        return (self.experiment,) + tuple((row[0], row[4].getter()) for _, row in sorted(self.table.items())
+                                          if host_sets(row))
 
     def _initialised_copy(self):
         values = self._values_set()
@@ -71,7 +77,6 @@ class FmuStateMixin:
             (slave.fmi_exit_initialization if self._safe else slave.exit_initialization_mode)()
         getattr(slave, "log_queue", []).clear()
         return slave
-
 
     # ------------------------------------------------------------------ FMU state
     def get_fmu_state(self) -> dict | int:
@@ -116,9 +121,8 @@ class FmuStateMixin:
             (lambda slave, st: slave._set_fmu_state(st))
         try:
             if self._rebuild_for(state, fmi["state"], experiment):
-                settable = {row[0] for row in self.table.values() if row[4].setter is not None and row[3] !=
-                            Fmi2Variability.constant and row[2] in (Fmi2Causality.input, Fmi2Causality.parameter)}
-                slave = self._initialised({k: state[k] for k in sorted(settable)}, experiment,
+                settable = sorted(row[0] for row in self.table.values() if host_sets(row))
+                slave = self._initialised({k: state[k] for k in settable}, experiment,
                                           initialise=fmi["state"] in (STEPPING, TERMINATED))
                 restore(slave, state)
                 self._adopt(slave)
