@@ -38,6 +38,13 @@ _CAUSALITY = {
 _INTERNAL_STATE_KEY = "__internal_state__"
 
 
+def samples_in_step(h: float, sample_time: float) -> int:
+    """How many samples of ``sample_time`` a communication step ``h`` runs: a whole number >= 1, else 0 (a
+    sampled slave refuses such a step; the case check refuses it before a run)."""
+    n = h / sample_time
+    return int(round(n)) if abs(n - round(n)) <= 1e-6 and round(n) >= 1 else 0
+
+
 class SafeSlave(Fmi2Slave):
     """Base class of every FMU here. Subclasses implement the ``on_*`` hooks, not the callbacks."""
 

@@ -23,6 +23,7 @@ from cosim.config.fault import PLANT, FaultTimeline, event_key
 from cosim.config.scenario import Scenario, validate_scenario
 from cosim.config.schema import problems_text
 from cosim.hosting.variables import article, coerce_value, describe, start_value
+from fmu_common.slave import samples_in_step
 
 __all__ = ["FmuConfig", "System", "build_system", "build_systems", "validate_system"]
 
@@ -227,8 +228,7 @@ def _check_sample_times(system: System, effective: dict, problem: _Problems) -> 
         ts = effective.get(f.name, {}).get("sample_time")
         if not isinstance(ts, float) or not ts > 0:
             continue
-        n = system.step / ts
-        if round(n) < 1 or abs(n - round(n)) > 1e-6:
+        if not samples_in_step(system.step, ts):
             at = f.origins.get("sample_time", f"{f.name} parameter sample_time")
             problem(f"step = {system.step} s is not a whole multiple of {at} = {ts} s ({f.fmu.name} runs whole "
                     f"samples in each communication step): use a step of k * {ts} s, or another sample_time")

@@ -49,7 +49,7 @@ from typing import Any
 from auv_model.parameters import AUVParameters
 from fmu_common.faults import FAULT_INPUTS, ORACLE_PREFIX, FaultState, checked_inputs, declare_fault_inputs
 from fmu_common.sensor_settings import CHANNELS, SensorSettings, is_ideal
-from fmu_common.slave import InputError, SafeSlave
+from fmu_common.slave import InputError, SafeSlave, samples_in_step
 from fmu_controller.estimation.rudder_detection import RudderStuckDetector
 from fmu_controller.estimation.state_filter import StateFilter
 from fmu_controller.settings import ControllerSettings, DetectorSettings
@@ -180,10 +180,10 @@ class ControllerSlave(SafeSlave):
         if self.fault_info == "oracle":
             for name in checked_inputs(FaultState.read(self, ORACLE_PREFIX), ORACLE_PREFIX):
                 self.check_range(name)
-        n = h / self.sample_time
-        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+        n = samples_in_step(h, self.sample_time)
+        if not n:
             raise InputError(f"communication step {h} s is not a multiple of sample_time {self.sample_time} s")
-        for _ in range(int(round(n))):
+        for _ in range(n):
             self._sample(t)
             t += self.sample_time
 
