@@ -41,14 +41,17 @@ def test_a_rudder_and_a_thruster_fault_at_one_time_are_two_actuators(tmp_path):
     assert len(load_case(path).faults) == 2
 
 
-@pytest.mark.parametrize("time, ok", [(1.5, True), (1.51, True), (1.503, False), (1.5 + 2e-9, True)])
+@pytest.mark.parametrize("time, ok", [(1.5, True), (1.51, True), (1.503, False),
+                                      (1.5 + 0.5e-9, True),     # within the engine's event tolerance: acts at 1.5 s
+                                      (1.5 + 2e-9, False)])     # beyond it: the engine would apply it at 1.51 s
 def test_a_fault_time_off_the_step_grid_is_refused(tmp_path, time, ok):
     path = faults(tmp_path, {"time": time, "rudder_stuck_angle": 0.2})
     if ok:
         assert load_case(path).faults
     else:
         text = refusal(path)
-        assert "[[fault]] 1 time: 1.503 s is not on the 0.01 s step grid (the nearest steps are 1.5 and 1.51 s)" in text
+        assert (f"[[fault]] 1 time: {time} s is not on the 0.01 s step grid (the nearest steps are 1.5 and 1.51 s)"
+                in text)
 
 
 def test_a_step_that_is_not_a_whole_number_of_samples_names_step_and_sample_time(fmus, tmp_path, capsys):

@@ -47,7 +47,6 @@ working when it names the project's FMUs by name and states its fault in ``[faul
 """
 from __future__ import annotations
 
-import math
 import re
 import sys
 from dataclasses import dataclass, field
@@ -57,7 +56,7 @@ from typing import Any, Optional
 from cosim import COSIM_DIR
 from cosim.config.errors import CaseError, ConfigError, ScenarioError
 from cosim.config.fault import PLANT, FaultTimeline, faults_in_events
-from cosim.config.scenario import EVENT_TIME_TOLERANCE, Scenario, load_scenario, parse_scenario
+from cosim.config.scenario import EVENT_TIME_TOLERANCE, Scenario, apply_step, load_scenario, parse_scenario
 from cosim.config.schema import CaseFile, check, problems_text
 from cosim.fmus.builder import FMUS
 
@@ -177,16 +176,20 @@ def _is_fmu(path: Path) -> bool:
         return False
 
 
-def _fault_problems(faults: list, step: float, listed: bool) -> list[str]:
-    """A fault repeated, two faults on one actuator at one time, a fault time off the step grid."""
+def _fault_problems(faults: list, step: float, stop_time: float, listed: bool) -> list[str]:
+    """A fault repeated, two faults on one actuator at one time, a fault time off the step grid (the engine
+    applies an event at the first communication point at or after its time: :func:`apply_step`), a fault
+    after ``stop_time``."""
     at = (lambda i: f"[[fault]] {i + 1}") if listed else (lambda i: "[fault]")
     problems = []
     for i, f in enumerate(faults):
-        n = f.time / step
-        if abs(n - round(n)) > 1e-6:
+        acts = apply_step(f.time, step) * step
+        if abs(acts - f.time) > EVENT_TIME_TOLERANCE:
             problems.append(f"{at(i)} time: {f.time} s is not on the {step} s step grid (the nearest steps are "
-                            f"{math.floor(n) * step:.10g} and {math.ceil(n) * step:.10g} s): a fault acts at a "
-                            f"communication point")
+                            f"{acts - step:.10g} and {acts:.10g} s): a fault acts at a communication point")
+        if f.time > stop_time + EVENT_TIME_TOLERANCE:
+            problems.append(f"{at(i)} time: {f.time} s is after stop_time = {stop_time} s, so the fault would never "
+                            f"happen")
         for j, g in enumerate(faults[:i]):
             if f == g:
                 problems.append(f"{at(i)} repeats {at(j)}")
@@ -258,12 +261,7 @@ def load_case(case: str | Path) -> Case:
                                 f"instances: {', '.join(form.fmus)}")
         connections.append(c)
     form_faults = [] if form.fault is None else (form.fault if isinstance(form.fault, list) else [form.fault])
-    problems += _fault_problems(form_faults, form.step, isinstance(form.fault, list))
-    for i, f in enumerate(form_faults):
-        if f.time > form.stop_time + EVENT_TIME_TOLERANCE:
-            at = "[fault] time" if not isinstance(form.fault, list) else f"[[fault]] {i + 1} time"
-            problems.append(f"{at}: {f.time} s is after stop_time = {form.stop_time} s, so the fault would never "
-                            f"happen")
+    problems += _fault_problems(form_faults, form.step, form.stop_time, isinstance(form.fault, list))
     if problems:
         raise CaseError(problems_text(where, problems))
 
