@@ -60,12 +60,16 @@ FAULT_LINES = ("--", "-.", ":", (0, (5, 2, 1, 2)))
 """One dashed line per fault of the timeline, each its own dash pattern (the first as before)."""
 
 
-def _fault_line(ax, fault_time, label: bool = True, faults=()):
-    """A vertical line at each fault ``(time, what failed)`` of the timeline, labelled with both; with no
-    timeline given, one at ``fault_time``."""
+def _fault_marks(fault_time, faults) -> list[tuple[float, str]]:
+    """(time, legend text) of each fault ``(time, what failed)`` of the timeline; with no timeline given, of
+    the one at ``fault_time``."""
     marks = list(faults) or ([] if fault_time is None else [(fault_time, "")])
-    for k, (t, what) in enumerate(marks):
-        text = f"fault (t = {t:g} s)" if not what else f"t = {t:g} s: {what}"
+    return [(t, f"t = {t:g} s: {what}" if what else f"fault (t = {t:g} s)") for t, what in marks]
+
+
+def _fault_line(ax, fault_time, label: bool = True, faults=()):
+    """A vertical line at each fault of the timeline (:func:`_fault_marks`), each its own dash."""
+    for k, (t, text) in enumerate(_fault_marks(fault_time, faults)):
         ax.axvline(t, color="0.3", linestyle=FAULT_LINES[k % len(FAULT_LINES)], linewidth=1.0, zorder=1,
                    label=text if label else None)
 
@@ -145,15 +149,13 @@ def trajectory_figure(results, fault_time=None, faults=(), labels=None, figures=
             continue
         xs[name], ys[name] = (_t(df), _col(df, "plant.x")), (_t(df), _col(df, "plant.y"))
         ax.plot(xs[name][1], ys[name][1], label=labels.get(name, name), **styles[name])
-    marks = list(faults) or ([] if fault_time is None else [(fault_time, "")])
-    for k, (t, what) in enumerate(marks):            # where each vehicle was when each fault acted
+    for k, (t, text) in enumerate(_fault_marks(fault_time, faults)):   # where each vehicle was at each fault
         marker = "x+*D"[k % 4]
         for name in xs:
             i = int(np.argmin(np.abs(xs[name][0] - t)))
             ax.plot(xs[name][1][i], ys[name][1][i], "k" + marker, markersize=9, markeredgewidth=1.8, zorder=20,
                     fillstyle="none")
-        ax.plot([], [], "k" + marker, markersize=9, markeredgewidth=1.8, fillstyle="none",
-                label=f"fault (t = {t:g} s)" if not what else f"t = {t:g} s: {what}")
+        ax.plot([], [], "k" + marker, markersize=9, markeredgewidth=1.8, fillstyle="none", label=text)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     (xlim, xoff), (ylim, yoff) = (robust_limits(xs, always=ref[:1], floor=5.0, diverging=diverging),
